@@ -1,0 +1,620 @@
+//! Import of OSMnx GraphML road networks (`osmnx.save_graphml`).
+//!
+//! Reads nodes with `x` (longitude) and `y` (latitude), and directed edges with
+//! `length` (metres) and `highway`. OSMnx writes some attributes as Python-list
+//! strings (`"['primary', 'secondary']"`); [`python_list`] splits them. Missing
+//! optional attributes are tolerated: an edge without `length` gets the
+//! great-circle distance of its ends, one without `highway` gets no class.
+//! Malformed input gives a [`GraphmlError`] naming the element, never a panic.
+
+use std::collections::HashMap;
+
+use quick_xml::Reader;
+use quick_xml::events::{BytesStart, Event};
+
+use crate::geo::{LonLat, haversine_m};
+
+/// A node as read from the file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RawNode {
+    /// OSM id (the GraphML node id).
+    pub osm_id: u64,
+    /// Position.
+    pub pos: LonLat,
+}
+
+/// A directed edge as read from the file; endpoints index [`RawGraph::nodes`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct RawEdge {
+    /// Index of the source node.
+    pub from: usize,
+    /// Index of the target node.
+    pub to: usize,
+    /// Length in metres.
+    pub length_m: f64,
+    /// Highway classes (several when OSMnx merged ways of different classes).
+    pub highway: Vec<String>,
+}
+
+/// A road graph before any cleaning (every node and edge of the file).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RawGraph {
+    /// Nodes in file order.
+    pub nodes: Vec<RawNode>,
+    /// Edges in file order; an undirected file yields both directions.
+    pub edges: Vec<RawEdge>,
+}
+
+/// What is wrong with a GraphML file.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GraphmlError {
+    /// The XML itself is broken.
+    #[error("malformed XML at byte {position}: {message}")]
+    Xml {
+        /// Byte offset of the error.
+        position: u64,
+        /// The parser's message.
+        message: String,
+    },
+    /// The file ends before its elements are closed.
+    #[error("file is truncated: it ends inside {open}")]
+    Truncated {
+        /// The innermost element left open, e.g. `<edge source="1" target="2">`.
+        open: String,
+    },
+    /// There is no `<graph>` element, or it has no node.
+    #[error("the graph is empty: no <node> element found")]
+    Empty,
+    /// A node id is not an unsigned integer (OSM ids are).
+    #[error("<node id={id:?}>: the id is not an OSM node id (an unsigned integer)")]
+    BadNodeId {
+        /// The id as written.
+        id: String,
+    },
+    /// Two nodes share an id.
+    #[error("<node id=\"{id}\"> appears twice")]
+    DuplicateNode {
+        /// The id.
+        id: u64,
+    },
+    /// A node lacks its `x` or `y` attribute.
+    #[error("<node id=\"{id}\"> has no `{attribute}` (coordinate) data")]
+    MissingCoordinate {
+        /// The node's id.
+        id: u64,
+        /// `x` or `y`.
+        attribute: &'static str,
+    },
+    /// An attribute that must be a number is not.
+    #[error("{element}: `{attribute}` = {value:?} is not a finite number")]
+    NotANumber {
+        /// The element, e.g. `<node id="5">`.
+        element: String,
+        /// The attribute name.
+        attribute: String,
+        /// The text found.
+        value: String,
+    },
+    /// A coordinate is outside the WGS84 range.
+    #[error("<node id=\"{id}\">: coordinate ({lon}, {lat}) is outside WGS84 range")]
+    CoordinateOutOfRange {
+        /// The node's id.
+        id: u64,
+        /// Longitude read.
+        lon: f64,
+        /// Latitude read.
+        lat: f64,
+    },
+    /// An edge names a node that the file does not define.
+    #[error("<edge source=\"{source_id}\" target=\"{target_id}\">: node \"{missing}\" is not defined")]
+    UnknownNode {
+        /// The edge's source attribute.
+        source_id: String,
+        /// The edge's target attribute.
+        target_id: String,
+        /// The endpoint that is missing.
+        missing: String,
+    },
+    /// An element lacks a required XML attribute.
+    #[error("{element} has no `{attribute}` attribute")]
+    MissingAttribute {
+        /// The element.
+        element: String,
+        /// The attribute.
+        attribute: &'static str,
+    },
+    /// An edge has a negative length.
+    #[error("<edge source=\"{source_id}\" target=\"{target_id}\">: length {length} is negative")]
+    NegativeLength {
+        /// The edge's source attribute.
+        source_id: String,
+        /// The edge's target attribute.
+        target_id: String,
+        /// The length read.
+        length: f64,
+    },
+}
+
+/// Splits a value that OSMnx may have written as a Python list
+/// (`"['primary', 'secondary']"`) into its items; a plain value is one item.
+pub fn python_list(value: &str) -> Vec<String> {
+    let trimmed = value.trim();
+    match trimmed
+        .strip_prefix('[')
+        .and_then(|rest| rest.strip_suffix(']'))
+    {
+        Some(inner) => inner
+            .split(',')
+            .map(|item| item.trim().trim_matches(['\'', '"']).trim().to_owned())
+            .filter(|item| !item.is_empty())
+            .collect(),
+        None if trimmed.is_empty() => Vec::new(),
+        None => vec![trimmed.to_owned()],
+    }
+}
+
+/// Parses a number, accepting a Python list of numbers (the smallest is taken,
+/// which for `length` is the conservative reading of a merged edge).
+fn number(value: &str) -> Option<f64> {
+    python_list(value)
+        .iter()
+        .map(|item| item.parse::<f64>().ok().filter(|v| v.is_finite()))
+        .collect::<Option<Vec<f64>>>()?
+        .into_iter()
+        .reduce(f64::min)
+}
+
+#[derive(Debug)]
+enum Open {
+    Node { id: String },
+    Edge { source: String, target: String },
+}
+
+#[derive(Debug, Default)]
+struct PendingEdge {
+    source: String,
+    target: String,
+    data: HashMap<String, String>,
+}
+
+/// Parses GraphML text.
+pub fn parse(text: &str) -> Result<RawGraph, GraphmlError> {
+    let mut reader = Reader::from_str(text);
+    reader.config_mut().trim_text(true);
+    reader.config_mut().check_end_names = true;
+
+    // key id -> attribute name, per domain.
+    let mut node_keys: HashMap<String, String> = HashMap::new();
+    let mut edge_keys: HashMap<String, String> = HashMap::new();
+    let mut directed = true;
+    let mut stack: Vec<String> = Vec::new();
+    let mut open: Option<Open> = None;
+    let mut data_key: Option<String> = None;
+    let mut data_text = String::new();
+    let mut node_data: HashMap<String, String> = HashMap::new();
+    let mut nodes: Vec<(String, HashMap<String, String>)> = Vec::new();
+    let mut edges: Vec<PendingEdge> = Vec::new();
+    let mut edge_data: HashMap<String, String> = HashMap::new();
+
+    loop {
+        let position = reader.buffer_position();
+        let event = reader.read_event().map_err(|e| GraphmlError::Xml {
+            position,
+            message: e.to_string(),
+        })?;
+        match event {
+            Event::Start(ref e) | Event::Empty(ref e) => {
+                let is_empty = matches!(event, Event::Empty(_));
+                let name = String::from_utf8_lossy(e.name().as_ref()).into_owned();
+                let describe = describe(&name, e);
+                match name.as_str() {
+                    "key" => {
+                        let id = attribute(e, "id").ok_or_else(|| missing(&describe, "id"))?;
+                        let domain = attribute(e, "for").unwrap_or_default();
+                        let attr_name =
+                            attribute(e, "attr.name").ok_or_else(|| missing(&describe, "attr.name"))?;
+                        match domain.as_str() {
+                            "node" => {
+                                node_keys.insert(id, attr_name);
+                            }
+                            "edge" => {
+                                edge_keys.insert(id, attr_name);
+                            }
+                            "all" => {
+                                node_keys.insert(id.clone(), attr_name.clone());
+                                edge_keys.insert(id, attr_name);
+                            }
+                            _ => {}
+                        }
+                    }
+                    "graph" => {
+                        directed = attribute(e, "edgedefault").as_deref() != Some("undirected");
+                    }
+                    "node" => {
+                        let id = attribute(e, "id").ok_or_else(|| missing(&describe, "id"))?;
+                        if is_empty {
+                            nodes.push((id, HashMap::new()));
+                        } else {
+                            node_data.clear();
+                            open = Some(Open::Node { id });
+                        }
+                    }
+                    "edge" => {
+                        let source =
+                            attribute(e, "source").ok_or_else(|| missing(&describe, "source"))?;
+                        let target =
+                            attribute(e, "target").ok_or_else(|| missing(&describe, "target"))?;
+                        if is_empty {
+                            edges.push(PendingEdge {
+                                source,
+                                target,
+                                data: HashMap::new(),
+                            });
+                        } else {
+                            edge_data.clear();
+                            open = Some(Open::Edge { source, target });
+                        }
+                    }
+                    "data" if !is_empty => {
+                        data_key = attribute(e, "key");
+                        data_text.clear();
+                    }
+                    _ => {}
+                }
+                if !is_empty {
+                    stack.push(describe);
+                }
+            }
+            Event::Text(t) => {
+                if data_key.is_some() {
+                    let text = t.unescape().map_err(|e| GraphmlError::Xml {
+                        position,
+                        message: e.to_string(),
+                    })?;
+                    data_text.push_str(&text);
+                }
+            }
+            Event::CData(t) => {
+                if data_key.is_some() {
+                    data_text.push_str(&String::from_utf8_lossy(&t));
+                }
+            }
+            Event::End(e) => {
+                stack.pop();
+                match e.name().as_ref() {
+                    b"data" => {
+                        if let Some(key) = data_key.take() {
+                            let value = std::mem::take(&mut data_text);
+                            match &open {
+                                Some(Open::Node { .. }) => {
+                                    if let Some(attr) = node_keys.get(&key) {
+                                        node_data.insert(attr.clone(), value);
+                                    }
+                                }
+                                Some(Open::Edge { .. }) => {
+                                    if let Some(attr) = edge_keys.get(&key) {
+                                        edge_data.insert(attr.clone(), value);
+                                    }
+                                }
+                                None => {}
+                            }
+                        }
+                    }
+                    b"node" => {
+                        if let Some(Open::Node { id }) = open.take() {
+                            nodes.push((id, std::mem::take(&mut node_data)));
+                        }
+                    }
+                    b"edge" => {
+                        if let Some(Open::Edge { source, target }) = open.take() {
+                            edges.push(PendingEdge {
+                                source,
+                                target,
+                                data: std::mem::take(&mut edge_data),
+                            });
+                        }
+                    }
+                    _ => {}
+                }
+            }
+            Event::Eof => break,
+            _ => {}
+        }
+    }
+    if let Some(innermost) = stack.pop() {
+        return Err(GraphmlError::Truncated { open: innermost });
+    }
+    build(nodes, edges, directed)
+}
+
+fn build(
+    nodes: Vec<(String, HashMap<String, String>)>,
+    edges: Vec<PendingEdge>,
+    directed: bool,
+) -> Result<RawGraph, GraphmlError> {
+    if nodes.is_empty() {
+        return Err(GraphmlError::Empty);
+    }
+    let mut graph = RawGraph::default();
+    let mut index: HashMap<String, usize> = HashMap::with_capacity(nodes.len());
+    for (id_text, data) in nodes {
+        let osm_id: u64 = id_text
+            .trim()
+            .parse()
+            .map_err(|_| GraphmlError::BadNodeId {
+                id: id_text.clone(),
+            })?;
+        let element = format!("<node id=\"{osm_id}\">");
+        let coordinate = |attribute: &'static str| -> Result<f64, GraphmlError> {
+            let text = data
+                .get(attribute)
+                .ok_or(GraphmlError::MissingCoordinate {
+                    id: osm_id,
+                    attribute,
+                })?;
+            text.trim()
+                .parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| GraphmlError::NotANumber {
+                    element: element.clone(),
+                    attribute: attribute.to_owned(),
+                    value: text.clone(),
+                })
+        };
+        let pos = LonLat {
+            lon: coordinate("x")?,
+            lat: coordinate("y")?,
+        };
+        if !(-180.0..=180.0).contains(&pos.lon) || !(-90.0..=90.0).contains(&pos.lat) {
+            return Err(GraphmlError::CoordinateOutOfRange {
+                id: osm_id,
+                lon: pos.lon,
+                lat: pos.lat,
+            });
+        }
+        if index.insert(id_text, graph.nodes.len()).is_some() {
+            return Err(GraphmlError::DuplicateNode { id: osm_id });
+        }
+        graph.nodes.push(RawNode { osm_id, pos });
+    }
+    for edge in edges {
+        let lookup = |id: &str| {
+            index
+                .get(id)
+                .copied()
+                .ok_or_else(|| GraphmlError::UnknownNode {
+                    source_id: edge.source.clone(),
+                    target_id: edge.target.clone(),
+                    missing: id.to_owned(),
+                })
+        };
+        let from = lookup(&edge.source)?;
+        let to = lookup(&edge.target)?;
+        let length_m = match edge.data.get("length") {
+            Some(text) => number(text).ok_or_else(|| GraphmlError::NotANumber {
+                element: format!(
+                    "<edge source=\"{}\" target=\"{}\">",
+                    edge.source, edge.target
+                ),
+                attribute: "length".to_owned(),
+                value: text.clone(),
+            })?,
+            None => haversine_m(graph.nodes[from].pos, graph.nodes[to].pos),
+        };
+        if length_m < 0.0 {
+            return Err(GraphmlError::NegativeLength {
+                source_id: edge.source.clone(),
+                target_id: edge.target.clone(),
+                length: length_m,
+            });
+        }
+        let highway = edge
+            .data
+            .get("highway")
+            .map(|h| python_list(h))
+            .unwrap_or_default();
+        if !directed {
+            graph.edges.push(RawEdge {
+                from: to,
+                to: from,
+                length_m,
+                highway: highway.clone(),
+            });
+        }
+        graph.edges.push(RawEdge {
+            from,
+            to,
+            length_m,
+            highway,
+        });
+    }
+    Ok(graph)
+}
+
+fn attribute(e: &BytesStart<'_>, name: &str) -> Option<String> {
+    e.attributes()
+        .flatten()
+        .find(|a| a.key.as_ref() == name.as_bytes())
+        .and_then(|a| a.unescape_value().ok().map(|v| v.into_owned()))
+}
+
+fn missing(element: &str, attribute: &'static str) -> GraphmlError {
+    GraphmlError::MissingAttribute {
+        element: element.to_owned(),
+        attribute,
+    }
+}
+
+/// A short description of an element for error messages.
+fn describe(name: &str, e: &BytesStart<'_>) -> String {
+    match name {
+        "node" => format!("<node id=\"{}\">", attribute(e, "id").unwrap_or_default()),
+        "edge" => format!(
+            "<edge source=\"{}\" target=\"{}\">",
+            attribute(e, "source").unwrap_or_default(),
+            attribute(e, "target").unwrap_or_default()
+        ),
+        "data" => format!("<data key=\"{}\">", attribute(e, "key").unwrap_or_default()),
+        other => format!("<{other}>"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const HEADER: &str = r#"<?xml version='1.0' encoding='utf-8'?>
+<graphml xmlns="http://graphml.graphdrawing.org/xmlns">
+  <key id="d0" for="node" attr.name="y" attr.type="string" />
+  <key id="d1" for="node" attr.name="x" attr.type="string" />
+  <key id="d2" for="edge" attr.name="length" attr.type="string" />
+  <key id="d3" for="edge" attr.name="highway" attr.type="string" />
+  <graph edgedefault="directed">
+"#;
+
+    fn node(id: u64, lon: f64, lat: f64) -> String {
+        format!(
+            "<node id=\"{id}\"><data key=\"d0\">{lat}</data><data key=\"d1\">{lon}</data></node>\n"
+        )
+    }
+
+    fn doc(body: &str) -> String {
+        format!("{HEADER}{body}</graph></graphml>")
+    }
+
+    #[test]
+    fn reads_nodes_edges_and_python_lists() -> Result<(), GraphmlError> {
+        let body = format!(
+            "{}{}<edge source=\"1\" target=\"2\"><data key=\"d2\">120.5</data><data key=\"d3\">['primary', 'secondary']</data></edge>\n\
+             <edge source=\"2\" target=\"1\"><data key=\"d2\">[130.0, 125.0]</data></edge>",
+            node(1, 114.0, 22.5),
+            node(2, 114.001, 22.5)
+        );
+        let g = parse(&doc(&body))?;
+        assert_eq!(g.nodes.len(), 2);
+        assert_eq!(g.nodes[1].osm_id, 2);
+        assert_eq!(g.edges.len(), 2);
+        assert_eq!(g.edges[0].length_m, 120.5);
+        assert_eq!(g.edges[0].highway, vec!["primary", "secondary"]);
+        // A list of lengths: the shortest.
+        assert_eq!(g.edges[1].length_m, 125.0);
+        assert!(g.edges[1].highway.is_empty());
+        Ok(())
+    }
+
+    #[test]
+    fn missing_length_falls_back_to_great_circle_distance() -> Result<(), GraphmlError> {
+        let body = format!(
+            "{}{}<edge source=\"1\" target=\"2\"/>",
+            node(1, 114.0, 22.5),
+            node(2, 114.0, 22.501)
+        );
+        let g = parse(&doc(&body))?;
+        assert!((g.edges[0].length_m - 111.2).abs() < 0.5, "{}", g.edges[0].length_m);
+        Ok(())
+    }
+
+    #[test]
+    fn undirected_graphs_get_both_directions() -> Result<(), GraphmlError> {
+        let text = doc(&format!(
+            "{}{}<edge source=\"1\" target=\"2\"><data key=\"d2\">10</data></edge>",
+            node(1, 114.0, 22.5),
+            node(2, 114.0, 22.501)
+        ))
+        .replace("edgedefault=\"directed\"", "edgedefault=\"undirected\"");
+        let g = parse(&text)?;
+        let mut pairs: Vec<(usize, usize)> = g.edges.iter().map(|e| (e.from, e.to)).collect();
+        pairs.sort();
+        assert_eq!(pairs, vec![(0, 1), (1, 0)]);
+        Ok(())
+    }
+
+    #[test]
+    fn truncated_file_names_the_open_element() {
+        let full = doc(&format!(
+            "{}{}<edge source=\"1\" target=\"2\"><data key=\"d2\">10</data></edge>",
+            node(1, 114.0, 22.5),
+            node(2, 114.0, 22.501)
+        ));
+        let cut = &full[..full.find("</edge>").unwrap_or(full.len())];
+        match parse(cut) {
+            Err(GraphmlError::Truncated { open }) => {
+                assert_eq!(open, "<edge source=\"1\" target=\"2\">")
+            }
+            other => panic!("expected Truncated, got {other:?}"),
+        }
+        // Cut in the middle of a tag: still an error, never a panic.
+        let cut = &full[..full.find("target=").unwrap_or(full.len())];
+        assert!(parse(cut).is_err());
+    }
+
+    #[test]
+    fn non_numeric_coordinate_names_the_node() {
+        let text = doc(&node(7, 114.0, 22.5).replace("22.5", "north"));
+        assert_eq!(
+            parse(&text),
+            Err(GraphmlError::NotANumber {
+                element: "<node id=\"7\">".into(),
+                attribute: "y".into(),
+                value: "north".into()
+            })
+        );
+    }
+
+    #[test]
+    fn edge_to_unknown_node_is_named() {
+        let text = doc(&format!(
+            "{}<edge source=\"1\" target=\"99\"/>",
+            node(1, 114.0, 22.5)
+        ));
+        assert_eq!(
+            parse(&text),
+            Err(GraphmlError::UnknownNode {
+                source_id: "1".into(),
+                target_id: "99".into(),
+                missing: "99".into()
+            })
+        );
+    }
+
+    #[test]
+    fn empty_graph_is_refused() {
+        assert_eq!(parse(&doc("")), Err(GraphmlError::Empty));
+        assert_eq!(parse(""), Err(GraphmlError::Empty));
+    }
+
+    #[test]
+    fn other_malformed_inputs_are_errors() {
+        let text = doc(&node(3, 114.0, 22.5).replace("<data key=\"d1\">114</data>", ""));
+        assert_eq!(
+            parse(&text),
+            Err(GraphmlError::MissingCoordinate {
+                id: 3,
+                attribute: "x"
+            })
+        );
+        let text = doc(&node(3, 114.0, 22.5).replace("id=\"3\"", "id=\"abc\""));
+        assert!(matches!(parse(&text), Err(GraphmlError::BadNodeId { .. })));
+        let text = doc(&format!("{}{}", node(3, 114.0, 22.5), node(3, 114.1, 22.5)));
+        assert_eq!(parse(&text), Err(GraphmlError::DuplicateNode { id: 3 }));
+        let text = doc(&format!(
+            "{}{}<edge source=\"3\" target=\"4\"><data key=\"d2\">far</data></edge>",
+            node(3, 114.0, 22.5),
+            node(4, 114.1, 22.5)
+        ));
+        assert!(matches!(parse(&text), Err(GraphmlError::NotANumber { attribute, .. }) if attribute == "length"));
+        assert!(matches!(
+            parse("<graphml><graph></graphml>"),
+            Err(GraphmlError::Xml { .. })
+        ));
+    }
+
+    #[test]
+    fn python_list_strings() {
+        assert_eq!(python_list("['a', 'b']"), vec!["a", "b"]);
+        assert_eq!(python_list("primary"), vec!["primary"]);
+        assert_eq!(python_list("[]"), Vec::<String>::new());
+        assert_eq!(python_list("  "), Vec::<String>::new());
+    }
+}
