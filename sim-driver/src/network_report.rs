@@ -1,0 +1,282 @@
+//! `amod-sim network`: what a scenario's city looks like — the network, the
+//! regions, `L^IJ`, the elbow table and the demand summary.
+
+use amod_city::City;
+use amod_city::regions::elbow;
+use serde::Serialize;
+
+/// Region counts of the elbow table.
+pub const ELBOW_COUNTS: std::ops::RangeInclusive<usize> = 2..=10;
+
+/// One region.
+#[derive(Debug, Clone, Serialize)]
+pub struct RegionSummary {
+    /// Index (west to east).
+    pub index: usize,
+    /// Number of nodes.
+    pub nodes: usize,
+    /// Centroid longitude.
+    pub centroid_lon: f64,
+    /// Centroid latitude.
+    pub centroid_lat: f64,
+}
+
+/// One elbow row.
+#[derive(Debug, Clone, Serialize)]
+pub struct ElbowEntry {
+    /// Regions.
+    pub regions: usize,
+    /// Within-cluster sum of squares, km².
+    pub wcss_km2: f64,
+}
+
+/// The report, as printed by `--json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct NetworkReport {
+    /// Scenario name.
+    pub scenario: String,
+    /// Seed of the sampled requests.
+    pub seed: u64,
+    /// Nodes kept (largest strongly connected component).
+    pub nodes: usize,
+    /// Directed edges kept.
+    pub edges: usize,
+    /// Nodes in the source graph.
+    pub nodes_in_source: usize,
+    /// Edges in the source graph.
+    pub edges_in_source: usize,
+    /// Parallel edges dropped (the shortest is kept).
+    pub parallel_edges_dropped: usize,
+    /// Self-loops dropped.
+    pub self_loops_dropped: usize,
+    /// Total directed road length kept, km.
+    pub road_km: f64,
+    /// Regions.
+    pub regions: Vec<RegionSummary>,
+    /// `L^IJ`, km.
+    pub l_km: Vec<Vec<f64>>,
+    /// Elbow table.
+    pub elbow: Vec<ElbowEntry>,
+    /// Target shares (the scenario's).
+    pub phi_o_target: Vec<f64>,
+    /// Target destination shares.
+    pub phi_d_target: Vec<f64>,
+    /// Regional origin shares of the calibrated demand model.
+    pub phi_o: Vec<f64>,
+    /// Regional destination shares of the calibrated demand model.
+    pub phi_d: Vec<f64>,
+    /// IPF residual (largest share error).
+    pub ipf_residual: f64,
+    /// IPF iterations.
+    pub ipf_iterations: usize,
+    /// Regional origin shares of the requests drawn for the window.
+    pub phi_o_sampled: Vec<f64>,
+    /// Regional destination shares of the requests drawn for the window.
+    pub phi_d_sampled: Vec<f64>,
+    /// Requests issued in the evaluation window.
+    pub requests: usize,
+    /// Requests over the whole run (warm-up, window, tail).
+    pub requests_total: usize,
+    /// OD trips with both ends snapped to distinct nodes.
+    pub od_trips_kept: f64,
+    /// OD trips whose ends snapped to one node.
+    pub od_trips_same_node: f64,
+    /// OD trips of rows with an end too far from the network.
+    pub od_trips_dropped: f64,
+    /// OD row ends farther than the threshold from the network.
+    pub od_ends_dropped: u64,
+    /// Default road speed after calibration, km/h.
+    pub speed_kmh: f64,
+    /// Factor applied to the configured speeds.
+    pub speed_factor: f64,
+    /// Offered load of the window's requests.
+    pub offered_load: f64,
+    /// Expected offered load of the demand model.
+    pub offered_load_expected: f64,
+    /// Mean fastest-path length of the window's requests, km.
+    pub mean_trip_km: f64,
+    /// Mean fastest-path time of the window's requests, minutes.
+    pub mean_trip_min: f64,
+    /// Fleet size.
+    pub vehicles: usize,
+    /// Reading and building the network, ms.
+    pub load_ms: f64,
+    /// All-pairs shortest paths, ms.
+    pub apsp_ms: f64,
+    /// Regions and `L^IJ`, ms.
+    pub regions_ms: f64,
+    /// Demand reading, snapping and calibration, ms.
+    pub demand_ms: f64,
+}
+
+impl NetworkReport {
+    /// Builds the report of a loaded city, drawing the requests of `seed`.
+    pub fn new(city: &City, seed: u64) -> Self {
+        let scenario = &city.scenario;
+        let projection = city.network.projection();
+        let members = city.partition.members();
+        let regions = members
+            .iter()
+            .enumerate()
+            .map(|(index, nodes)| {
+                let centroid = projection.unproject(city.partition.centroids[index]);
+                RegionSummary {
+                    index,
+                    nodes: nodes.len(),
+                    centroid_lon: centroid.lon,
+                    centroid_lat: centroid.lat,
+                }
+            })
+            .collect();
+        let requests = city.requests(seed);
+        let window: Vec<_> = city.window_requests(&requests).copied().collect();
+        let (phi_o_sampled, phi_d_sampled) = city.shares_of(&window);
+        let (phi_o, phi_d) = city.demand.shares();
+        let count = window.len().max(1) as f64;
+        let mean_trip_km = window
+            .iter()
+            .map(|r| city.paths.length_m(r.origin, r.destination) as f64)
+            .sum::<f64>()
+            / count
+            / 1000.0;
+        let mean_trip_min = window
+            .iter()
+            .map(|r| city.paths.time_s(r.origin, r.destination) as f64)
+            .sum::<f64>()
+            / count
+            / 60.0;
+        let od = city.od.as_ref();
+        Self {
+            scenario: scenario.name.clone(),
+            seed,
+            nodes: city.network.node_count(),
+            edges: city.network.edge_count(),
+            nodes_in_source: city.cleaning.nodes_in_file,
+            edges_in_source: city.cleaning.edges_in_file,
+            parallel_edges_dropped: city.cleaning.parallel_edges_dropped,
+            self_loops_dropped: city.cleaning.self_loops_dropped,
+            road_km: city.network.total_length_km(),
+            regions,
+            l_km: city.transfer_km.clone(),
+            elbow: elbow(&city.network, ELBOW_COUNTS, scenario.regions.seed)
+                .into_iter()
+                .map(|row| ElbowEntry {
+                    regions: row.regions,
+                    wcss_km2: row.wcss_km2,
+                })
+                .collect(),
+            phi_o_target: scenario.regions.phi_o.clone(),
+            phi_d_target: scenario.regions.phi_d.clone(),
+            phi_o,
+            phi_d,
+            ipf_residual: city.demand.calibration.residual,
+            ipf_iterations: city.demand.calibration.iterations,
+            phi_o_sampled,
+            phi_d_sampled,
+            requests: window.len(),
+            requests_total: requests.len(),
+            od_trips_kept: od.map_or(0.0, |o| o.trips_kept),
+            od_trips_same_node: od.map_or(0.0, |o| o.trips_same_node),
+            od_trips_dropped: od.map_or(0.0, |o| o.trips_dropped),
+            od_ends_dropped: od.map_or(0, |o| o.ends_dropped),
+            speed_kmh: city.speed_kmh(),
+            speed_factor: city.speed_factor,
+            offered_load: city.offered_load(&requests, scenario.fleet.vehicles),
+            offered_load_expected: city.expected_offered_load(),
+            mean_trip_km,
+            mean_trip_min,
+            vehicles: scenario.fleet.vehicles,
+            load_ms: city.timings.load_ms,
+            apsp_ms: city.timings.apsp_ms,
+            regions_ms: city.timings.regions_ms,
+            demand_ms: city.timings.demand_ms,
+        }
+    }
+
+    /// The report as human-readable text.
+    pub fn to_text(&self) -> String {
+        use std::fmt::Write;
+        let mut s = String::new();
+        let shares = |v: &[f64]| {
+            v.iter()
+                .map(|x| format!("{x:.3}"))
+                .collect::<Vec<_>>()
+                .join(" ")
+        };
+        let _ = writeln!(s, "scenario {} (seed {})", self.scenario, self.seed);
+        let _ = writeln!(
+            s,
+            "network: {} nodes, {} edges, {:.1} km of road (source: {} nodes, {} edges; {} parallel edges and {} self-loops dropped)",
+            self.nodes,
+            self.edges,
+            self.road_km,
+            self.nodes_in_source,
+            self.edges_in_source,
+            self.parallel_edges_dropped,
+            self.self_loops_dropped
+        );
+        let _ = writeln!(
+            s,
+            "timing: load {:.0} ms, all-pairs paths {:.0} ms, regions {:.0} ms, demand {:.0} ms",
+            self.load_ms, self.apsp_ms, self.regions_ms, self.demand_ms
+        );
+        let _ = writeln!(s, "regions (west to east):");
+        for r in &self.regions {
+            let _ = writeln!(
+                s,
+                "  {}: {:4} nodes, centroid ({:.4}, {:.4})",
+                r.index, r.nodes, r.centroid_lon, r.centroid_lat
+            );
+        }
+        let _ = writeln!(s, "L^IJ (km, from row I to column J):");
+        for row in &self.l_km {
+            let cells: Vec<String> = row.iter().map(|x| format!("{x:6.2}")).collect();
+            let _ = writeln!(s, "  {}", cells.join(" "));
+        }
+        let _ = writeln!(s, "elbow (regions: within-cluster sum of squares, km²):");
+        for e in &self.elbow {
+            let _ = writeln!(s, "  {:2}: {:10.2}", e.regions, e.wcss_km2);
+        }
+        let _ = writeln!(s, "demand:");
+        let _ = writeln!(
+            s,
+            "  requests in the window: {} ({} over warm-up, window and tail)",
+            self.requests, self.requests_total
+        );
+        let _ = writeln!(
+            s,
+            "  Φ^O target {} | model {} | sampled {}",
+            shares(&self.phi_o_target),
+            shares(&self.phi_o),
+            shares(&self.phi_o_sampled)
+        );
+        let _ = writeln!(
+            s,
+            "  Φ^D target {} | model {} | sampled {}",
+            shares(&self.phi_d_target),
+            shares(&self.phi_d),
+            shares(&self.phi_d_sampled)
+        );
+        let _ = writeln!(
+            s,
+            "  calibration: IPF residual {:.1e} after {} iterations",
+            self.ipf_residual, self.ipf_iterations
+        );
+        let _ = writeln!(
+            s,
+            "  OD table: {:.0} trips kept, {:.0} on a single node, {:.0} dropped ({} ends too far from the network)",
+            self.od_trips_kept, self.od_trips_same_node, self.od_trips_dropped, self.od_ends_dropped
+        );
+        let _ = writeln!(
+            s,
+            "  mean trip {:.2} km, {:.1} min at {:.1} km/h (speed factor {:.3})",
+            self.mean_trip_km, self.mean_trip_min, self.speed_kmh, self.speed_factor
+        );
+        let _ = writeln!(
+            s,
+            "  offered load {:.3} with {} vehicles (expected {:.3})",
+            self.offered_load, self.vehicles, self.offered_load_expected
+        );
+        s
+    }
+}
