@@ -168,7 +168,10 @@ mod tests {
         assert_eq!(keys.plan(), "amod/test-1/plan");
         assert_eq!(keys.forecast(), "amod/test-1/forecast");
         assert_eq!(keys.requests(), "amod/test-1/requests");
-        assert_eq!(keys.alive(Role::Coverage, "2"), "amod/test-1/alive/coverage/2");
+        assert_eq!(
+            keys.alive(Role::Coverage, "2"),
+            "amod/test-1/alive/coverage/2"
+        );
         assert_eq!(keys.all_alive(Role::Deepc), "amod/test-1/alive/deepc/*");
         Ok(())
     }

@@ -18,4 +18,4 @@ pub mod v1 {
 }
 
 pub use keys::{KeyError, Keys};
-pub use validate::{MAX_PAYLOAD_BYTES, ValidationError, Validate, decode};
+pub use validate::{MAX_PAYLOAD_BYTES, Validate, ValidationError, decode};

@@ -97,6 +97,8 @@ pub struct NetworkReport {
     pub mean_trip_km: f64,
     /// Mean fastest-path time of the window's requests, minutes.
     pub mean_trip_min: f64,
+    /// Median speed of the trips file's trips, km/h (`null` without one).
+    pub trips_median_kmh: Option<f64>,
     /// Fleet size.
     pub vehicles: usize,
     /// Reading and building the network, ms.
@@ -185,6 +187,7 @@ impl NetworkReport {
             offered_load_expected: city.expected_offered_load(),
             mean_trip_km,
             mean_trip_min,
+            trips_median_kmh: city.profile.as_ref().and_then(|p| p.median_trip_kmh),
             vehicles: scenario.fleet.vehicles,
             load_ms: city.timings.load_ms,
             apsp_ms: city.timings.apsp_ms,
@@ -265,13 +268,19 @@ impl NetworkReport {
         let _ = writeln!(
             s,
             "  OD table: {:.0} trips kept, {:.0} on a single node, {:.0} dropped ({} ends too far from the network)",
-            self.od_trips_kept, self.od_trips_same_node, self.od_trips_dropped, self.od_ends_dropped
+            self.od_trips_kept,
+            self.od_trips_same_node,
+            self.od_trips_dropped,
+            self.od_ends_dropped
         );
         let _ = writeln!(
             s,
             "  mean trip {:.2} km, {:.1} min at {:.1} km/h (speed factor {:.3})",
             self.mean_trip_km, self.mean_trip_min, self.speed_kmh, self.speed_factor
         );
+        if let Some(kmh) = self.trips_median_kmh {
+            let _ = writeln!(s, "  trips file: median trip speed {kmh:.1} km/h");
+        }
         let _ = writeln!(
             s,
             "  offered load {:.3} with {} vehicles (expected {:.3})",

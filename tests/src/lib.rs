@@ -1,1 +1,42 @@
 //! Shared helpers of the workspace integration tests (see `tests/`).
+
+use std::io::Write;
+use std::path::PathBuf;
+
+/// The real-data directory from `AMOD_DATA_DIR`, or `None` after telling the
+/// person running the tests, on the terminal itself (not the captured output),
+/// that `test` was skipped.
+///
+/// A relative `AMOD_DATA_DIR` is taken against the workspace root, where
+/// `cargo test` is run (cargo runs each test binary in its package's folder).
+pub fn data_dir(test: &str) -> Option<PathBuf> {
+    match std::env::var_os("AMOD_DATA_DIR") {
+        Some(dir) if !dir.is_empty() => {
+            let dir = PathBuf::from(dir);
+            Some(if dir.is_absolute() {
+                dir
+            } else {
+                workspace_root().join(dir)
+            })
+        }
+        _ => {
+            // Written to the process's stderr directly: the test harness only
+            // captures the print macros, so this line is always shown.
+            let _ = writeln!(
+                std::io::stderr().lock(),
+                "SKIPPED {test}: needs the real data; set AMOD_DATA_DIR (e.g. AMOD_DATA_DIR=../shared/data)"
+            );
+            None
+        }
+    }
+}
+
+/// The workspace root.
+pub fn workspace_root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// Path of a file of the workspace, from the `tests/` package.
+pub fn workspace_file(relative: &str) -> PathBuf {
+    workspace_root().join(relative)
+}

@@ -53,7 +53,9 @@ pub struct BuiltinCity {
 fn removed(c: usize, r: usize) -> bool {
     let (cf, rf) = (c as f64, r as f64);
     // A lake.
-    let lake = ((cf - 0.36 * COLUMNS as f64) / 4.5).powi(2) + ((rf - 0.62 * ROWS as f64) / 3.2).powi(2) < 1.0;
+    let lake = ((cf - 0.36 * COLUMNS as f64) / 4.5).powi(2)
+        + ((rf - 0.62 * ROWS as f64) / 3.2).powi(2)
+        < 1.0;
     // North-west corner cut diagonally.
     let corner = cf + (ROWS as f64 - 1.0 - rf) < 9.0;
     // An irregular southern coast.
@@ -91,18 +93,38 @@ pub fn generate() -> BuiltinCity {
             activity.push(ACTIVITY_FLOOR + bumps);
         }
     }
-    let mut link = |graph: &mut RawGraph, a: usize, b: usize, class: &str, two_way: bool, rng: &mut rand_chacha::ChaCha8Rng| {
+    let mut link = |graph: &mut RawGraph,
+                    a: usize,
+                    b: usize,
+                    class: &str,
+                    two_way: bool,
+                    rng: &mut rand_chacha::ChaCha8Rng| {
         let (from, to) = (index[a], index[b]);
         if from == usize::MAX || to == usize::MAX {
             return;
         }
         // Streets are not straight: 0–12 % longer than the crow flies.
-        let length_m = haversine_m(graph.nodes[from].pos, graph.nodes[to].pos) * (1.0 + rng.random_range(0.0..0.12));
+        let length_m = haversine_m(graph.nodes[from].pos, graph.nodes[to].pos)
+            * (1.0 + rng.random_range(0.0..0.12));
         let highway = vec![class.to_owned()];
-        let (from, to) = if two_way || rng.random_bool(0.5) { (from, to) } else { (to, from) };
-        graph.edges.push(RawEdge { from, to, length_m, highway: highway.clone() });
+        let (from, to) = if two_way || rng.random_bool(0.5) {
+            (from, to)
+        } else {
+            (to, from)
+        };
+        graph.edges.push(RawEdge {
+            from,
+            to,
+            length_m,
+            highway: highway.clone(),
+        });
         if two_way {
-            graph.edges.push(RawEdge { from: to, to: from, length_m, highway });
+            graph.edges.push(RawEdge {
+                from: to,
+                to: from,
+                length_m,
+                highway,
+            });
         }
     };
     for r in 0..ROWS {
@@ -114,24 +136,47 @@ pub fn generate() -> BuiltinCity {
             }
             // North–south streets; every 7th column is an arterial.
             if r + 1 < ROWS {
-                street(&mut graph, &mut rng, &mut link, here, here + COLUMNS, c % 7 == 0);
+                street(
+                    &mut graph,
+                    &mut rng,
+                    &mut link,
+                    here,
+                    here + COLUMNS,
+                    c % 7 == 0,
+                );
             }
         }
     }
     // Two diagonal avenues.
     for c in 0..COLUMNS - 1 {
-        let rise = |c: usize| (c as f64 * (ROWS - 1) as f64 / (COLUMNS - 1) as f64).round() as usize;
+        let rise =
+            |c: usize| (c as f64 * (ROWS - 1) as f64 / (COLUMNS - 1) as f64).round() as usize;
         let (r0, r1) = (rise(c), rise(c + 1));
         if r1 != r0 {
-            link(&mut graph, r0 * COLUMNS + c, r1 * COLUMNS + c + 1, "secondary", true, &mut rng);
+            link(
+                &mut graph,
+                r0 * COLUMNS + c,
+                r1 * COLUMNS + c + 1,
+                "secondary",
+                true,
+                &mut rng,
+            );
             let (s0, s1) = (ROWS - 1 - r0, ROWS - 1 - r1);
-            link(&mut graph, s0 * COLUMNS + c, s1 * COLUMNS + c + 1, "secondary", true, &mut rng);
+            link(
+                &mut graph,
+                s0 * COLUMNS + c,
+                s1 * COLUMNS + c + 1,
+                "secondary",
+                true,
+                &mut rng,
+            );
         }
     }
     BuiltinCity { graph, activity }
 }
 
-type Link<'a> = dyn FnMut(&mut RawGraph, usize, usize, &str, bool, &mut rand_chacha::ChaCha8Rng) + 'a;
+type Link<'a> =
+    dyn FnMut(&mut RawGraph, usize, usize, &str, bool, &mut rand_chacha::ChaCha8Rng) + 'a;
 
 /// One grid street: arterials always exist and are two-way; other blocks are
 /// missing with probability 0.1 and one-way with probability 0.25.

@@ -125,7 +125,8 @@ fn load_network(
                 path: path.clone(),
                 source,
             })?;
-            let raw = graphml::parse(&text).map_err(|source| CityError::Graphml { path, source })?;
+            let raw =
+                graphml::parse(&text).map_err(|source| CityError::Graphml { path, source })?;
             let (network, cleaning) = Network::from_raw(&raw, &speeds)?;
             Ok((network, cleaning, None))
         }
@@ -147,7 +148,8 @@ impl City {
         timings.apsp_ms = elapsed_ms(start);
 
         let start = Instant::now();
-        let partition = regions::partition(&network, scenario.regions.count, scenario.regions.seed)?;
+        let partition =
+            regions::partition(&network, scenario.regions.count, scenario.regions.seed)?;
         let transfer_km = regions::transfer_lengths_km(&paths, &partition);
         timings.regions_ms = elapsed_ms(start);
 
@@ -175,7 +177,9 @@ impl City {
         };
         let n = network.node_count();
         let model = match (d.source, &od) {
-            (DemandSource::Od, Some(od)) => DemandModel::from_pairs(&od.pairs, &partition, phi_o, phi_d)?,
+            (DemandSource::Od, Some(od)) => {
+                DemandModel::from_pairs(&od.pairs, &partition, phi_o, phi_d)?
+            }
             (_, Some(od)) => {
                 let (mut origins, mut destinations) = (vec![0.0; n], vec![0.0; n]);
                 for p in &od.pairs {
@@ -183,7 +187,8 @@ impl City {
                     destinations[p.destination as usize] += p.trips;
                 }
                 let origins = demand::smoothed_density(&network, &origins, d.density_bandwidth_m);
-                let destinations = demand::smoothed_density(&network, &destinations, d.density_bandwidth_m);
+                let destinations =
+                    demand::smoothed_density(&network, &destinations, d.density_bandwidth_m);
                 DemandModel::generated(&partition, origins, destinations, phi_o, phi_d)?
             }
             (_, None) => {
@@ -202,7 +207,7 @@ impl City {
         let issue_times = match (d.profile, &profile) {
             (ProfileKind::Trips, Some(profile)) => IssueTimes::Profile {
                 mean_rate_per_s,
-                profile: profile.clone(),
+                profile: Box::new(profile.clone()),
                 start_hour: d.window_start_hour - scenario.time.warmup_s / 3600.0,
                 mean_over: scenario.window(),
             },
@@ -215,14 +220,19 @@ impl City {
         // the generated model; smoothing twice would blur it further.
         let origin_probability = model.origin_probability();
         let already_smooth = d.source == DemandSource::Generated;
-        let bandwidth = if already_smooth { 0.0 } else { d.density_bandwidth_m };
+        let bandwidth = if already_smooth {
+            0.0
+        } else {
+            d.density_bandwidth_m
+        };
         let density = demand::smoothed_density(&network, &origin_probability, bandwidth);
 
         // Speed for the target load: offered load is inversely proportional to
         // a uniform speed factor, and fastest paths do not change under it.
         let mut speed_factor = 1.0;
         if let Some(target) = scenario.network.offered_load {
-            let load = model.expected_trip_time_s(&paths) * mean_rate_per_s / scenario.fleet.vehicles as f64;
+            let load = model.expected_trip_time_s(&paths) * mean_rate_per_s
+                / scenario.fleet.vehicles as f64;
             speed_factor = load / target;
             let speeds = network.speeds().scaled(speed_factor);
             network.set_speeds(&speeds)?;
@@ -251,13 +261,23 @@ impl City {
     /// (warm-up, window, and N upper steps after it).
     pub fn requests(&self, seed: u64) -> Vec<Request> {
         let mut rng = crate::rng::stream(seed, "requests");
-        demand::generate_requests(&self.demand, &self.issue_times, self.scenario.horizon_s(), &mut rng)
+        demand::generate_requests(
+            &self.demand,
+            &self.issue_times,
+            self.scenario.horizon_s(),
+            &mut rng,
+        )
     }
 
     /// The requests issued in the evaluation window.
-    pub fn window_requests<'a>(&self, requests: &'a [Request]) -> impl Iterator<Item = &'a Request> {
+    pub fn window_requests<'a>(
+        &self,
+        requests: &'a [Request],
+    ) -> impl Iterator<Item = &'a Request> {
         let (start, end) = self.scenario.window();
-        requests.iter().filter(move |r| r.issue_s >= start && r.issue_s < end)
+        requests
+            .iter()
+            .filter(move |r| r.issue_s >= start && r.issue_s < end)
     }
 
     /// Offered load of the window's requests: their total fastest-path
@@ -277,7 +297,10 @@ impl City {
     }
 
     /// Regional origin and destination shares of some requests.
-    pub fn shares_of<'a>(&self, requests: impl IntoIterator<Item = &'a Request>) -> (Vec<f64>, Vec<f64>) {
+    pub fn shares_of<'a>(
+        &self,
+        requests: impl IntoIterator<Item = &'a Request>,
+    ) -> (Vec<f64>, Vec<f64>) {
         let r = self.partition.count();
         let (mut o, mut d, mut total) = (vec![0.0; r], vec![0.0; r], 0.0);
         for request in requests {

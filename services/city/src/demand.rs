@@ -75,7 +75,9 @@ fn open_csv(path: &Path) -> Result<csv::Reader<std::fs::File>, DemandError> {
         path: path.to_owned(),
         source,
     })?;
-    Ok(csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(file))
+    Ok(csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_reader(file))
 }
 
 /// Column positions by name, refusing a header without one of `columns`.
@@ -159,7 +161,11 @@ pub struct OdRow {
 /// Reads an OD CSV with the columns `o_lon,o_lat,d_lon,d_lat,trips`.
 pub fn read_od_csv(path: &Path) -> Result<Vec<OdRow>, DemandError> {
     let mut reader = open_csv(path)?;
-    let cols = columns(&mut reader, path, ["o_lon", "o_lat", "d_lon", "d_lat", "trips"])?;
+    let cols = columns(
+        &mut reader,
+        path,
+        ["o_lon", "o_lat", "d_lon", "d_lat", "trips"],
+    )?;
     let names = ["o_lon", "o_lat", "d_lon", "d_lat", "trips"];
     let mut rows = Vec::new();
     for record in reader.records() {
@@ -228,7 +234,8 @@ pub fn snap_od(network: &Network, rows: &[OdRow], max_m: f64) -> SnappedOd {
         *memo
             .entry((lon.to_bits(), lat.to_bits()))
             .or_insert_with(|| {
-                let (node, d) = network.nearest_node(projection.project(crate::geo::LonLat { lon, lat }));
+                let (node, d) =
+                    network.nearest_node(projection.project(crate::geo::LonLat { lon, lat }));
                 (d <= max_m).then_some(node)
             })
     };
@@ -302,8 +309,11 @@ fn seconds_of_day(text: &str) -> Option<f64> {
     let h: f64 = parts.next()?.parse().ok()?;
     let m: f64 = parts.next()?.parse().ok()?;
     let s: f64 = parts.next().map_or(Some(0.0), |s| s.parse().ok())?;
-    (parts.next().is_none() && (0.0..24.0).contains(&h) && (0.0..60.0).contains(&m) && (0.0..61.0).contains(&s))
-        .then_some(h * 3600.0 + m * 60.0 + s)
+    (parts.next().is_none()
+        && (0.0..24.0).contains(&h)
+        && (0.0..60.0).contains(&m)
+        && (0.0..61.0).contains(&s))
+    .then_some(h * 3600.0 + m * 60.0 + s)
 }
 
 /// Reads a trips CSV (`pickup_time`, and optionally `dropoff_time` and
@@ -535,7 +545,13 @@ impl DemandModel {
         for p in pairs {
             seed[region(p.origin)][region(p.destination)] += p.trips;
         }
-        let calibration = ipf(&seed, phi_o, phi_d, CALIBRATION_TOLERANCE, CALIBRATION_MAX_ITERATIONS)?;
+        let calibration = ipf(
+            &seed,
+            phi_o,
+            phi_d,
+            CALIBRATION_TOLERANCE,
+            CALIBRATION_MAX_ITERATIONS,
+        )?;
         let pairs: Vec<OdPair> = pairs
             .iter()
             .map(|p| OdPair {
@@ -580,7 +596,13 @@ impl DemandModel {
         let seed: Vec<Vec<f64>> = (0..r)
             .map(|i| (0..r).map(|j| m_o[i] * m_d[j]).collect())
             .collect();
-        let calibration = ipf(&seed, phi_o, phi_d, CALIBRATION_TOLERANCE, CALIBRATION_MAX_ITERATIONS)?;
+        let calibration = ipf(
+            &seed,
+            phi_o,
+            phi_d,
+            CALIBRATION_TOLERANCE,
+            CALIBRATION_MAX_ITERATIONS,
+        )?;
         for (i, m) in members.iter().enumerate() {
             if m.len() < 2 {
                 return Err(DemandError::Calibration(format!(
@@ -741,8 +763,10 @@ impl DemandModel {
                 for (k, &w) in region_pairs.iter().enumerate() {
                     let (i, j) = (k / r, k % r);
                     let o_mass: f64 = members[i].iter().map(|&v| origin_weight[v as usize]).sum();
-                    let d_mass: f64 =
-                        members[j].iter().map(|&v| destination_weight[v as usize]).sum();
+                    let d_mass: f64 = members[j]
+                        .iter()
+                        .map(|&v| destination_weight[v as usize])
+                        .sum();
                     let mut block = 0.0;
                     for &o in &members[i] {
                         let po = origin_weight[o as usize] / o_mass;
@@ -750,7 +774,11 @@ impl DemandModel {
                             continue;
                         }
                         // The destination is redrawn while it equals the origin.
-                        let excluded = if i == j { destination_weight[o as usize] } else { 0.0 };
+                        let excluded = if i == j {
+                            destination_weight[o as usize]
+                        } else {
+                            0.0
+                        };
                         let mut inner = 0.0;
                         for &d in &members[j] {
                             if d != o {
@@ -797,7 +825,7 @@ pub enum IssueTimes {
         /// Mean requests per second over the reference span.
         mean_rate_per_s: f64,
         /// The profile.
-        profile: HourlyProfile,
+        profile: Box<HourlyProfile>,
         /// Hour of the day at time 0.
         start_hour: f64,
         /// Span over which the mean is taken (the evaluation window), seconds.
@@ -869,10 +897,10 @@ pub fn generate_requests(
         if t >= horizon_s {
             break;
         }
-        if let IssueTimes::Profile { .. } = times {
-            if rng.random::<f64>() * max_rate > times.rate_at(t) {
-                continue;
-            }
+        if let IssueTimes::Profile { .. } = times
+            && rng.random::<f64>() * max_rate > times.rate_at(t)
+        {
+            continue;
         }
         let (origin, destination) = model.sample_pair(rng);
         requests.push(Request {
@@ -910,7 +938,11 @@ pub fn smoothed_density(network: &Network, weights: &[f64], bandwidth_m: f64) ->
                     .iter()
                     .map(|&(p, w)| {
                         let d2 = crate::geo::dist2(nodes[p].xy, q.xy);
-                        if d2 > cutoff { 0.0 } else { w * (-d2 * inv).exp() }
+                        if d2 > cutoff {
+                            0.0
+                        } else {
+                            w * (-d2 * inv).exp()
+                        }
                     })
                     .sum()
             })
@@ -945,8 +977,12 @@ mod tests {
         let fit = ipf(&seed, &po, &pd, 1e-12, 10_000)?;
         assert!(fit.residual < 1e-12, "residual {}", fit.residual);
         for i in 0..3 {
-            let row: f64 = (0..3).map(|j| fit.row_factors[i] * seed[i][j] * fit.col_factors[j]).sum();
-            let col: f64 = (0..3).map(|k| fit.row_factors[k] * seed[k][i] * fit.col_factors[i]).sum();
+            let row: f64 = (0..3)
+                .map(|j| fit.row_factors[i] * seed[i][j] * fit.col_factors[j])
+                .sum();
+            let col: f64 = (0..3)
+                .map(|k| fit.row_factors[k] * seed[k][i] * fit.col_factors[i])
+                .sum();
             assert!((row - po[i]).abs() < 1e-12);
             assert!((col - pd[i]).abs() < 1e-12);
         }
@@ -974,17 +1010,28 @@ mod tests {
             centroids: vec![[0.0, 0.0], [1.0, 0.0]],
             wcss_km2: 0.0,
         };
-        let model = DemandModel::generated(&partition, vec![1.0; 4], vec![1.0; 4], &[0.3, 0.7], &[0.6, 0.4])?;
+        let model = DemandModel::generated(
+            &partition,
+            vec![1.0; 4],
+            vec![1.0; 4],
+            &[0.3, 0.7],
+            &[0.6, 0.4],
+        )?;
         let (po, pd) = model.shares();
         assert!((po[0] - 0.3).abs() < 1e-9 && (pd[0] - 0.6).abs() < 1e-9);
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let times = IssueTimes::Constant { rate_per_s: 0.5 };
         let requests = generate_requests(&model, &times, 20_000.0, &mut rng);
         // Mean 10 000, sd 100.
-        assert!((requests.len() as f64 - 10_000.0).abs() < 500.0, "{}", requests.len());
+        assert!(
+            (requests.len() as f64 - 10_000.0).abs() < 500.0,
+            "{}",
+            requests.len()
+        );
         assert!(requests.iter().all(|r| r.origin != r.destination));
         assert!(requests.windows(2).all(|w| w[0].issue_s < w[1].issue_s));
-        let from_0 = requests.iter().filter(|r| r.origin < 2).count() as f64 / requests.len() as f64;
+        let from_0 =
+            requests.iter().filter(|r| r.origin < 2).count() as f64 / requests.len() as f64;
         assert!((from_0 - 0.3).abs() < 0.02, "{from_0}");
         Ok(())
     }
@@ -995,7 +1042,7 @@ mod tests {
         profile.relative_rate[8] = 3.0;
         let times = IssueTimes::Profile {
             mean_rate_per_s: 1.0,
-            profile,
+            profile: Box::new(profile),
             start_hour: 7.0,
             mean_over: (0.0, 7200.0),
         };

@@ -106,7 +106,9 @@ pub enum GraphmlError {
         lat: f64,
     },
     /// An edge names a node that the file does not define.
-    #[error("<edge source=\"{source_id}\" target=\"{target_id}\">: node \"{missing}\" is not defined")]
+    #[error(
+        "<edge source=\"{source_id}\" target=\"{target_id}\">: node \"{missing}\" is not defined"
+    )]
     UnknownNode {
         /// The edge's source attribute.
         source_id: String,
@@ -211,8 +213,8 @@ pub fn parse(text: &str) -> Result<RawGraph, GraphmlError> {
                     "key" => {
                         let id = attribute(e, "id").ok_or_else(|| missing(&describe, "id"))?;
                         let domain = attribute(e, "for").unwrap_or_default();
-                        let attr_name =
-                            attribute(e, "attr.name").ok_or_else(|| missing(&describe, "attr.name"))?;
+                        let attr_name = attribute(e, "attr.name")
+                            .ok_or_else(|| missing(&describe, "attr.name"))?;
                         match domain.as_str() {
                             "node" => {
                                 node_keys.insert(id, attr_name);
@@ -265,19 +267,15 @@ pub fn parse(text: &str) -> Result<RawGraph, GraphmlError> {
                     stack.push(describe);
                 }
             }
-            Event::Text(t) => {
-                if data_key.is_some() {
-                    let text = t.unescape().map_err(|e| GraphmlError::Xml {
-                        position,
-                        message: e.to_string(),
-                    })?;
-                    data_text.push_str(&text);
-                }
+            Event::Text(t) if data_key.is_some() => {
+                let text = t.unescape().map_err(|e| GraphmlError::Xml {
+                    position,
+                    message: e.to_string(),
+                })?;
+                data_text.push_str(&text);
             }
-            Event::CData(t) => {
-                if data_key.is_some() {
-                    data_text.push_str(&String::from_utf8_lossy(&t));
-                }
+            Event::CData(t) if data_key.is_some() => {
+                data_text.push_str(&String::from_utf8_lossy(&t));
             }
             Event::End(e) => {
                 stack.pop();
@@ -346,12 +344,10 @@ fn build(
             })?;
         let element = format!("<node id=\"{osm_id}\">");
         let coordinate = |attribute: &'static str| -> Result<f64, GraphmlError> {
-            let text = data
-                .get(attribute)
-                .ok_or(GraphmlError::MissingCoordinate {
-                    id: osm_id,
-                    attribute,
-                })?;
+            let text = data.get(attribute).ok_or(GraphmlError::MissingCoordinate {
+                id: osm_id,
+                attribute,
+            })?;
             text.trim()
                 .parse::<f64>()
                 .ok()
@@ -511,7 +507,11 @@ mod tests {
             node(2, 114.0, 22.501)
         );
         let g = parse(&doc(&body))?;
-        assert!((g.edges[0].length_m - 111.2).abs() < 0.5, "{}", g.edges[0].length_m);
+        assert!(
+            (g.edges[0].length_m - 111.2).abs() < 0.5,
+            "{}",
+            g.edges[0].length_m
+        );
         Ok(())
     }
 
@@ -603,7 +603,9 @@ mod tests {
             node(3, 114.0, 22.5),
             node(4, 114.1, 22.5)
         ));
-        assert!(matches!(parse(&text), Err(GraphmlError::NotANumber { attribute, .. }) if attribute == "length"));
+        assert!(
+            matches!(parse(&text), Err(GraphmlError::NotANumber { attribute, .. }) if attribute == "length")
+        );
         assert!(matches!(
             parse("<graphml><graph></graphml>"),
             Err(GraphmlError::Xml { .. })

@@ -126,7 +126,10 @@ impl Network {
     /// Keeps the largest strongly connected component of `raw` (ties: the one
     /// holding the earliest node of the file), drops self-loops, keeps the
     /// shortest of parallel edges, and computes travel times with `speeds`.
-    pub fn from_raw(raw: &RawGraph, speeds: &SpeedModel) -> Result<(Self, CleaningStats), NetworkError> {
+    pub fn from_raw(
+        raw: &RawGraph,
+        speeds: &SpeedModel,
+    ) -> Result<(Self, CleaningStats), NetworkError> {
         check_speeds(speeds)?;
         let mut stats = CleaningStats {
             nodes_in_file: raw.nodes.len(),
@@ -280,7 +283,9 @@ impl Network {
     /// The edge `from → to`, if there is one.
     pub fn edge(&self, from: u32, to: u32) -> Option<&Edge> {
         let out = self.out_edges(from);
-        out.binary_search_by_key(&to, |e| e.to).ok().map(|i| &out[i])
+        out.binary_search_by_key(&to, |e| e.to)
+            .ok()
+            .map(|i| &out[i])
     }
 
     /// Dense index of an OSM node id.

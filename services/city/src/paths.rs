@@ -57,7 +57,11 @@ fn dijkstra(network: &Network, source: u32) -> Tree {
             if !done[wi] && candidate < tree.time_s[wi] {
                 tree.time_s[wi] = candidate;
                 tree.length_m[wi] = tree.length_m[vi] + e.length_m;
-                tree.first_hop[wi] = if v == source { e.to } else { tree.first_hop[vi] };
+                tree.first_hop[wi] = if v == source {
+                    e.to
+                } else {
+                    tree.first_hop[vi]
+                };
                 heap.push(Reverse((candidate.to_bits(), e.to)));
             }
         }

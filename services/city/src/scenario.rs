@@ -340,14 +340,20 @@ fn invalid(key: &str, message: impl Into<String>) -> ScenarioError {
 
 fn positive(key: &str, value: f64) -> Result<(), ScenarioError> {
     if !(value.is_finite() && value > 0.0) {
-        return Err(invalid(key, format!("must be a positive number (got {value})")));
+        return Err(invalid(
+            key,
+            format!("must be a positive number (got {value})"),
+        ));
     }
     Ok(())
 }
 
 fn non_negative(key: &str, value: f64) -> Result<(), ScenarioError> {
     if !(value.is_finite() && value >= 0.0) {
-        return Err(invalid(key, format!("must be zero or positive (got {value})")));
+        return Err(invalid(
+            key,
+            format!("must be zero or positive (got {value})"),
+        ));
     }
     Ok(())
 }
@@ -400,10 +406,16 @@ impl Scenario {
         let n = &self.network;
         match (n.source, &n.graphml) {
             (NetworkSource::Graphml, None) => {
-                return Err(invalid("network.graphml", "is required when network.source = \"graphml\""));
+                return Err(invalid(
+                    "network.graphml",
+                    "is required when network.source = \"graphml\"",
+                ));
             }
             (NetworkSource::Builtin, Some(_)) => {
-                return Err(invalid("network.graphml", "is only used with network.source = \"graphml\""));
+                return Err(invalid(
+                    "network.graphml",
+                    "is only used with network.source = \"graphml\"",
+                ));
             }
             _ => {}
         }
@@ -411,28 +423,43 @@ impl Scenario {
         for (class, &kmh) in &n.speed_by_highway {
             positive(&format!("network.speed_by_highway.{class}"), kmh)?;
         }
-        if let Some(load) = n.offered_load {
-            if !(load.is_finite() && load > 0.0 && load <= 10.0) {
-                return Err(invalid("network.offered_load", format!("must be in (0, 10] (got {load})")));
-            }
+        if let Some(load) = n.offered_load
+            && !(load.is_finite() && load > 0.0 && load <= 10.0)
+        {
+            return Err(invalid(
+                "network.offered_load",
+                format!("must be in (0, 10] (got {load})"),
+            ));
         }
         let r = &self.regions;
         if r.count == 0 || r.count > MAX_REGIONS {
-            return Err(invalid("regions.count", format!("must be in 1..={MAX_REGIONS} (got {})", r.count)));
+            return Err(invalid(
+                "regions.count",
+                format!("must be in 1..={MAX_REGIONS} (got {})", r.count),
+            ));
         }
         shares("regions.phi_o", &r.phi_o, r.count)?;
         shares("regions.phi_d", &r.phi_d, r.count)?;
         let d = &self.demand;
         if d.source == DemandSource::Od && d.od_file.is_none() {
-            return Err(invalid("demand.od_file", "is required when demand.source = \"od\""));
+            return Err(invalid(
+                "demand.od_file",
+                "is required when demand.source = \"od\"",
+            ));
         }
         if d.profile == ProfileKind::Trips && d.trips_file.is_none() {
-            return Err(invalid("demand.trips_file", "is required when demand.profile = \"trips\""));
+            return Err(invalid(
+                "demand.trips_file",
+                "is required when demand.profile = \"trips\"",
+            ));
         }
         positive("demand.snap_max_m", d.snap_max_m)?;
         positive("demand.requests_per_hour", d.requests_per_hour)?;
         if !(0.0..24.0).contains(&d.window_start_hour) {
-            return Err(invalid("demand.window_start_hour", format!("must be in [0, 24) (got {})", d.window_start_hour)));
+            return Err(invalid(
+                "demand.window_start_hour",
+                format!("must be in [0, 24) (got {})", d.window_start_hour),
+            ));
         }
         non_negative("demand.density_bandwidth_m", d.density_bandwidth_m)?;
         if self.fleet.vehicles == 0 {
@@ -447,22 +474,38 @@ impl Scenario {
         positive("lower.step_s", self.lower.step_s)?;
         let ratio = u.step_s / self.lower.step_s;
         if (ratio - ratio.round()).abs() > 1e-9 {
-            return Err(invalid("upper.step_s", format!("must be a whole multiple of lower.step_s ({} s)", self.lower.step_s)));
+            return Err(invalid(
+                "upper.step_s",
+                format!(
+                    "must be a whole multiple of lower.step_s ({} s)",
+                    self.lower.step_s
+                ),
+            ));
         }
-        for (key, value) in [("upper.t_d", u.t_d), ("upper.t_ini", u.t_ini), ("upper.horizon", u.horizon)] {
+        for (key, value) in [
+            ("upper.t_d", u.t_d),
+            ("upper.t_ini", u.t_ini),
+            ("upper.horizon", u.horizon),
+        ] {
             if value == 0 {
                 return Err(invalid(key, "must be at least 1 (got 0)"));
             }
         }
         if u.t_d < u.t_ini + u.horizon {
-            return Err(invalid("upper.t_d", format!("must be at least t_ini + horizon = {}", u.t_ini + u.horizon)));
+            return Err(invalid(
+                "upper.t_d",
+                format!("must be at least t_ini + horizon = {}", u.t_ini + u.horizon),
+            ));
         }
         positive("upper.lambda_g", u.lambda_g)?;
         positive("upper.lambda_y", u.lambda_y)?;
         non_negative("upper.alpha", u.alpha)?;
         if let Some(q) = &u.q {
             if q.len() != r.count {
-                return Err(invalid("upper.q", format!("has {} entries but regions.count is {}", q.len(), r.count)));
+                return Err(invalid(
+                    "upper.q",
+                    format!("has {} entries but regions.count is {}", q.len(), r.count),
+                ));
             }
             for (i, &v) in q.iter().enumerate() {
                 non_negative(&format!("upper.q[{i}]"), v)?;
@@ -484,7 +527,11 @@ impl Scenario {
 
     /// Resolves a path of the scenario: absolute paths stay, relative ones are
     /// taken against `data_dir`.
-    pub fn resolve(key: &str, path: &Path, data_dir: Option<&Path>) -> Result<PathBuf, ScenarioError> {
+    pub fn resolve(
+        key: &str,
+        path: &Path,
+        data_dir: Option<&Path>,
+    ) -> Result<PathBuf, ScenarioError> {
         if path.is_absolute() {
             return Ok(path.to_owned());
         }
@@ -551,14 +598,20 @@ mod tests {
             ("[fleet]\nvehicles = 0", "fleet.vehicles"),
             ("[network]\nspeed_kmh = -3.0", "network.speed_kmh"),
             ("[network]\noffered_load = 0.0", "network.offered_load"),
-            ("[regions]\nphi_o = [0.5, 0.5, 0.0, 0.0, 0.1]", "regions.phi_o"),
+            (
+                "[regions]\nphi_o = [0.5, 0.5, 0.0, 0.0, 0.1]",
+                "regions.phi_o",
+            ),
             ("[regions]\ncount = 3", "regions.phi_o"),
             ("[matching]\npool_s = nan", "matching.pool_s"),
             ("[upper]\nstep_s = 45.0", "upper.step_s"),
             ("[upper]\nt_d = 20", "upper.t_d"),
             ("[network]\nsource = \"graphml\"", "network.graphml"),
             ("[demand]\nsource = \"od\"", "demand.od_file"),
-            ("[demand]\nwindow_start_hour = 25.0", "demand.window_start_hour"),
+            (
+                "[demand]\nwindow_start_hour = 25.0",
+                "demand.window_start_hour",
+            ),
         ] {
             match parse(text) {
                 Err(ScenarioError::Invalid { key: k, .. }) => assert_eq!(k, key, "{text:?}"),

@@ -1,0 +1,166 @@
+//! `amod-sim network` end to end: the built-in city's report, and user errors
+//! that must end with a message and a non-zero exit, never a panic.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn amod_sim(args: &[&str]) -> Output {
+    let output = Command::new(env!("CARGO_BIN_EXE_amod-sim"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        // A backtrace must not appear even when the environment asks for one.
+        .env("RUST_BACKTRACE", "1")
+        .env_remove("AMOD_DATA_DIR")
+        .output();
+    match output {
+        Ok(output) => output,
+        Err(e) => panic!("cannot run amod-sim: {e}"),
+    }
+}
+
+fn scenario(name: &str) -> String {
+    format!("{}/../scenarios/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A fresh scratch directory for one test.
+fn scratch(test: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("amod-cli-{test}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    if let Err(e) = std::fs::create_dir_all(&dir) {
+        panic!("cannot create {}: {e}", dir.display());
+    }
+    dir
+}
+
+fn write(path: &Path, text: &str) {
+    if let Err(e) = std::fs::write(path, text) {
+        panic!("cannot write {}: {e}", path.display());
+    }
+}
+
+fn assert_user_error(output: &Output, expected: &str) {
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success(), "exit status {:?}", output.status);
+    assert!(
+        stderr.contains(expected),
+        "stderr lacks {expected:?}:\n{stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "panic:\n{stderr}");
+    assert!(
+        !stderr.to_lowercase().contains("backtrace"),
+        "backtrace:\n{stderr}"
+    );
+}
+
+fn number(json: &serde_json::Value, key: &str) -> f64 {
+    json[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("no number `{key}` in {json}"))
+}
+
+fn vector(json: &serde_json::Value, key: &str) -> Vec<f64> {
+    json[key]
+        .as_array()
+        .unwrap_or_else(|| panic!("no array `{key}`"))
+        .iter()
+        .filter_map(|x| x.as_f64())
+        .collect()
+}
+
+#[test]
+fn builtin_city_has_the_paper_size_shares_and_load() {
+    let output = amod_sim(&["network", "--scenario", &scenario("builtin.toml"), "--json"]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let json: serde_json::Value = match serde_json::from_slice(&output.stdout) {
+        Ok(json) => json,
+        Err(e) => panic!("stdout is not JSON: {e}"),
+    };
+    let nodes = number(&json, "nodes");
+    assert!((1700.0..=2100.0).contains(&nodes), "{nodes} nodes");
+    let paper_o = [0.06, 0.35, 0.22, 0.29, 0.08];
+    let paper_d = [0.16, 0.28, 0.17, 0.27, 0.12];
+    for (key, paper, tolerance) in [
+        ("phi_o", paper_o, 0.005),
+        ("phi_d", paper_d, 0.005),
+        ("phi_o_sampled", paper_o, 0.03),
+        ("phi_d_sampled", paper_d, 0.03),
+    ] {
+        let got = vector(&json, key);
+        assert_eq!(got.len(), 5, "{key}");
+        for (g, p) in got.iter().zip(paper) {
+            assert!((g - p).abs() <= tolerance, "{key}: {got:?}");
+        }
+    }
+    assert!((number(&json, "offered_load") - 0.8).abs() <= 0.03);
+    let regions = json["regions"].as_array().map_or(0, |r| r.len());
+    assert_eq!(regions, 5);
+    let region_nodes: f64 = json["regions"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|r| r["nodes"].as_u64())
+        .sum::<u64>() as f64;
+    assert_eq!(region_nodes, nodes);
+    let l = &json["l_km"];
+    for i in 0..5 {
+        assert_eq!(l[i][i].as_f64(), Some(0.0));
+        for j in 0..5 {
+            if i != j {
+                assert!(l[i][j].as_f64().is_some_and(|x| x > 0.0));
+            }
+        }
+    }
+    assert_eq!(json["elbow"].as_array().map(|e| e.len()), Some(9));
+}
+
+#[test]
+fn truncated_graphml_is_a_clear_error() {
+    let dir = scratch("truncated");
+    let graphml = r#"<?xml version='1.0' encoding='utf-8'?>
+<graphml xmlns="http://graphml.graphdrawing.org/xmlns">
+  <key id="d0" for="node" attr.name="y" attr.type="string" />
+  <key id="d1" for="node" attr.name="x" attr.type="string" />
+  <graph edgedefault="directed">
+    <node id="1"><data key="d0">22.5</data><data key="d1">114.0</data></node>
+    <node id="2"><data key="d0">22.5</data><data key="d1">114.001</data></node>
+    <edge source="1" target="2">
+"#;
+    let network = dir.join("cut.graphml");
+    write(&network, graphml);
+    let scenario = dir.join("cut.toml");
+    write(
+        &scenario,
+        &format!(
+            "[network]\nsource = \"graphml\"\ngraphml = {:?}\n",
+            network.display().to_string()
+        ),
+    );
+    let output = amod_sim(&["network", "--scenario", &scenario.display().to_string()]);
+    assert_user_error(&output, "truncated");
+    assert_user_error(&output, "<edge source=\"1\" target=\"2\">");
+}
+
+#[test]
+fn unknown_scenario_key_is_named() {
+    let dir = scratch("unknown-key");
+    let scenario = dir.join("typo.toml");
+    write(&scenario, "[fleet]\nvehicels = 300\n");
+    let output = amod_sim(&["network", "--scenario", &scenario.display().to_string()]);
+    assert_user_error(&output, "vehicels");
+}
+
+#[test]
+fn relative_data_path_without_data_dir_says_what_to_do() {
+    let output = amod_sim(&["network", "--scenario", &scenario("shenzhen-futian.toml")]);
+    assert_user_error(&output, "AMOD_DATA_DIR");
+}
+
+#[test]
+fn missing_scenario_file_is_a_clear_error() {
+    let output = amod_sim(&["network", "--scenario", "/nonexistent/amod.toml"]);
+    assert_user_error(&output, "/nonexistent/amod.toml");
+}
