@@ -137,11 +137,27 @@ impl City {
     /// Loads the city of `scenario`, resolving relative paths against `data_dir`.
     pub fn load(scenario: &Scenario, data_dir: Option<&Path>) -> Result<Self, CityError> {
         scenario.validate()?;
-        let mut timings = LoadTimings::default();
-
         let start = Instant::now();
-        let (mut network, cleaning, activity) = load_network(scenario, data_dir)?;
-        timings.load_ms = elapsed_ms(start);
+        let (network, cleaning, activity) = load_network(scenario, data_dir)?;
+        let load_ms = elapsed_ms(start);
+        let mut city = Self::from_network(scenario, network, cleaning, activity, data_dir)?;
+        city.timings.load_ms = load_ms;
+        Ok(city)
+    }
+
+    /// Builds the city of `scenario` on a network already built (its
+    /// `network` section is ignored but for the target offered load):
+    /// paths, regions, demand. `activity` is the generator's node weight
+    /// where there is no OD table (uniform when `None`).
+    pub fn from_network(
+        scenario: &Scenario,
+        mut network: Network,
+        cleaning: CleaningStats,
+        activity: Option<Vec<f64>>,
+        data_dir: Option<&Path>,
+    ) -> Result<Self, CityError> {
+        scenario.validate()?;
+        let mut timings = LoadTimings::default();
 
         let start = Instant::now();
         let mut paths = AllPairs::compute(&network);
