@@ -1,4 +1,8 @@
-//! The driver behind the `amod-sim` command: reports on cities and (later) the
-//! fleet simulator's bus adapter, launcher and experiment runner.
+//! The driver behind the `amod-sim` command: the fleet simulator as a Zenoh
+//! node (bus adapter), runs of a scenario under a policy, reports, and a
+//! stand-in region node for tests and benchmarks.
 
+pub mod fleet;
 pub mod network_report;
+pub mod run;
+pub mod stand_in;

@@ -1,12 +1,20 @@
 //! `amod-sim`: the amod fleet simulator's command line.
 
+mod bench;
+
+use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::Duration;
 
+use amod_bus::{Shutdown, ZenohArgs};
 use amod_city::{City, Scenario};
 use anyhow::Context;
 use clap::{Parser, Subcommand};
+use sim_driver::fleet::{ClockMode, FleetError};
 use sim_driver::network_report::NetworkReport;
+use sim_driver::run::{Policy, RunError, RunSettings};
 
 /// The amod fleet simulator: autonomous mobility-on-demand with hierarchical
 /// vehicle repositioning (DeePC between regions, coverage control inside them).
@@ -22,16 +30,34 @@ enum Command {
     /// Load a scenario's city and report its network, regions, L^IJ, the
     /// elbow table and the demand summary.
     Network(NetworkArgs),
+    /// Simulate a scenario under a policy, over Zenoh, and report the metrics.
+    Run(RunArgs),
+    /// Measure the simulator's speed (release build recommended).
+    Bench(bench::BenchArgs),
 }
 
-#[derive(Debug, clap::Args)]
-struct NetworkArgs {
+#[derive(Debug, Clone, clap::Args)]
+struct ScenarioArgs {
     /// Scenario file (TOML), e.g. scenarios/builtin.toml.
     #[arg(long, value_name = "FILE")]
     scenario: PathBuf,
     /// Directory against which the scenario's relative data paths are resolved.
     #[arg(long, value_name = "DIR", env = "AMOD_DATA_DIR")]
     data_dir: Option<PathBuf>,
+}
+
+impl ScenarioArgs {
+    fn load(&self) -> anyhow::Result<City> {
+        let scenario = Scenario::read(&self.scenario)?;
+        City::load(&scenario, self.data_dir.as_deref())
+            .with_context(|| format!("cannot load the city of {}", self.scenario.display()))
+    }
+}
+
+#[derive(Debug, clap::Args)]
+struct NetworkArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
     /// Seed of the sampled requests (default: the scenario's first seed).
     #[arg(long)]
     seed: Option<u64>,
@@ -40,16 +66,146 @@ struct NetworkArgs {
     json: bool,
 }
 
+#[derive(Debug, clap::Args)]
+struct RunArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    /// Repositioning policy.
+    #[arg(long, value_enum, default_value = "none")]
+    policy: Policy,
+    /// Fleet size (default: the scenario's). A larger fleet is the same
+    /// vehicles plus more, placed uniformly at random at the start.
+    #[arg(long)]
+    vehicles: Option<usize>,
+    /// Seed of the fleet and the requests (default: the scenario's first seed).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Print one JSON object with the metrics instead of text.
+    #[arg(long)]
+    json: bool,
+    /// Write the time series (empty vehicles per region, states; per minute) as CSV into DIR.
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Live mode: never wait for the nodes; pace simulated time by the wall clock.
+    #[arg(long)]
+    live: bool,
+    /// In live mode, simulated seconds per wall-clock second.
+    #[arg(long, default_value_t = 1.0, requires = "live", value_name = "X")]
+    speed: f64,
+    /// Lockstep: longest wait for one tick's answers, seconds.
+    #[arg(long, default_value_t = 10.0, value_name = "SECONDS")]
+    answer_timeout: f64,
+    /// Longest wait for the policy's nodes to come up, seconds.
+    #[arg(long, default_value_t = 30.0, value_name = "SECONDS")]
+    startup_timeout: f64,
+    /// Deployment name: every key is under amod/<FLEET>/.
+    #[arg(long, default_value = "default", value_name = "NAME")]
+    fleet: String,
+    /// Zenoh session. Without --connect/--listen/--config every node runs
+    /// inside this process on one isolated session; with them, the policy's
+    /// nodes are external processes reached through the given endpoints.
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+}
+
 fn network(args: &NetworkArgs) -> anyhow::Result<()> {
-    let scenario = Scenario::read(&args.scenario)?;
-    let city = City::load(&scenario, args.data_dir.as_deref())
-        .with_context(|| format!("cannot load the city of {}", args.scenario.display()))?;
-    let seed = args.seed.unwrap_or(scenario.seeds[0]);
+    let city = args.scenario.load()?;
+    let seed = args.seed.unwrap_or(city.scenario.seeds[0]);
     let report = NetworkReport::new(&city, seed);
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
         print!("{}", report.to_text());
+    }
+    Ok(())
+}
+
+/// A progress line on stderr, when it is a terminal.
+fn progress_printer(label: String) -> impl FnMut(f64, f64) {
+    let terminal = std::io::stderr().is_terminal();
+    let mut last = -1i64;
+    move |now, end| {
+        if !terminal {
+            return;
+        }
+        let percent = (100.0 * now / end.max(1.0)) as i64;
+        if percent != last {
+            last = percent;
+            eprint!("\r{label}: {:6.2} h of {:.2} h simulated ({percent:3}%)", now / 3600.0, end / 3600.0);
+            if now >= end {
+                eprintln!();
+            }
+        }
+    }
+}
+
+async fn run(args: &RunArgs) -> anyhow::Result<()> {
+    if !(args.speed.is_finite() && args.speed > 0.0) {
+        anyhow::bail!("--speed must be a positive number of simulated seconds per second (got {})", args.speed);
+    }
+    if !(args.answer_timeout.is_finite() && args.answer_timeout > 0.0) {
+        anyhow::bail!("--answer-timeout must be a positive number of seconds");
+    }
+    if !(args.startup_timeout.is_finite() && args.startup_timeout >= 0.0) {
+        anyhow::bail!("--startup-timeout must be a number of seconds");
+    }
+    if !args.policy.is_available() {
+        return Err(RunError::Unavailable(args.policy.name()).into());
+    }
+    if args.vehicles == Some(0) {
+        anyhow::bail!("--vehicles must be at least 1");
+    }
+    let city = Arc::new(args.scenario.load()?);
+    let settings = RunSettings {
+        policy: args.policy,
+        seed: args.seed.unwrap_or(city.scenario.seeds[0]),
+        vehicles: args.vehicles.unwrap_or(city.scenario.fleet.vehicles),
+        mode: if args.live {
+            ClockMode::Live { speed: args.speed }
+        } else {
+            ClockMode::Lockstep {
+                answer_timeout: Duration::from_secs_f64(args.answer_timeout),
+            }
+        },
+        fleet: args.fleet.clone(),
+        startup_timeout: Duration::from_secs_f64(args.startup_timeout),
+    };
+    let session = args.zenoh.open().await?;
+    let (trigger, shutdown) = Shutdown::new();
+    amod_bus::trigger_on_signals(trigger.clone());
+    // The embedded nodes of the policy would start here, on this session;
+    // `none` needs none.
+    let mut progress = progress_printer(format!("{} seed {}", settings.policy.name(), settings.seed));
+    let result = sim_driver::run::run(&session, city.clone(), &settings, shutdown, &mut progress).await;
+    trigger.trigger();
+    let _ = session.close().await;
+    let (report, sim) = result?;
+    if let Some(dir) = &args.out {
+        sim_driver::run::write_series(dir, &sim).with_context(|| format!("cannot write the time series into {}", dir.display()))?;
+    }
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        println!(
+            "{} | {} | seed {} | {} vehicles\n  requests {}  answered {}  cancelled {}\n  answer rate {:.1} %  mean wait {:.1} s  rebalancing {:.1} km  VUR {:.1} %  (serving share {:.1} %)\n  cancelled by region {:?}\n  rejected messages {}  ticks {}  wall {:.2} s (warm-up {:.2} s)",
+            report.scenario,
+            report.policy,
+            report.seed,
+            report.vehicles,
+            report.requests,
+            report.answered,
+            report.cancelled,
+            100.0 * report.answer_rate,
+            report.mean_wait_s,
+            report.rebalancing_km,
+            100.0 * report.vur,
+            100.0 * report.serving_share,
+            report.cancelled_by_region,
+            report.rejected_messages,
+            report.ticks,
+            report.wall_s,
+            report.warmup_wall_ms / 1000.0
+        );
     }
     Ok(())
 }
@@ -63,15 +219,29 @@ fn main() -> ExitCode {
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
         )
         .init();
-    let result = match &cli.command {
-        Command::Network(args) => network(args),
+    let runtime = match tokio::runtime::Builder::new_multi_thread().enable_all().build() {
+        Ok(runtime) => runtime,
+        Err(e) => {
+            eprintln!("error: cannot start the async runtime: {e}");
+            return ExitCode::FAILURE;
+        }
     };
+    let result = runtime.block_on(async {
+        match &cli.command {
+            Command::Network(args) => network(args),
+            Command::Run(args) => run(args).await,
+            Command::Bench(args) => bench::run(args).await,
+        }
+    });
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {
             // Reported here, not returned from main: no backtrace for user errors.
             eprintln!("error: {error:#}");
-            ExitCode::FAILURE
+            let interrupted = error
+                .downcast_ref::<RunError>()
+                .is_some_and(|e| matches!(e, RunError::Fleet(FleetError::Interrupted { .. })));
+            if interrupted { ExitCode::from(130) } else { ExitCode::FAILURE }
         }
     }
 }

@@ -1,1 +1,401 @@
-//! Zenoh plumbing.
+//! Zenoh plumbing of amod: session configuration from zenoh-style CLI flags,
+//! typed publishers and validated subscriptions, liveliness tokens, and a
+//! graceful-shutdown signal. Every node of the project goes through here.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+
+use amod_proto::{Validate, ValidationError};
+use prost::Message;
+use tokio::sync::{mpsc, watch};
+
+pub use zenoh::Session;
+
+/// A failure of the bus.
+#[derive(Debug, thiserror::Error)]
+pub enum BusError {
+    /// The Zenoh configuration is refused.
+    #[error("zenoh configuration: {0}")]
+    Config(String),
+    /// Zenoh failed (its errors are boxed trait objects; wrapped here).
+    #[error("zenoh: {context}: {message}")]
+    Zenoh {
+        /// What was being done.
+        context: String,
+        /// Zenoh's message.
+        message: String,
+    },
+}
+
+/// Wraps a zenoh error with what was being done.
+pub fn zenoh_error(context: impl Into<String>) -> impl FnOnce(zenoh::Error) -> BusError {
+    let context = context.into();
+    move |e| BusError::Zenoh {
+        context,
+        message: e.to_string(),
+    }
+}
+
+/// The zenoh-style session flags every binary of the project takes.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct ZenohArgs {
+    /// Endpoint to connect to, e.g. tcp/127.0.0.1:7447 (a router or another
+    /// node); repeatable.
+    #[arg(long = "connect", short = 'e', value_name = "ENDPOINT")]
+    pub connect: Vec<String>,
+    /// Endpoint to listen on, e.g. tcp/127.0.0.1:7447, so that other nodes can
+    /// connect; repeatable.
+    #[arg(long = "listen", short = 'l', value_name = "ENDPOINT")]
+    pub listen: Vec<String>,
+    /// A Zenoh configuration file (JSON5); --connect and --listen are added to it.
+    #[arg(long = "config", short = 'c', value_name = "FILE")]
+    pub config: Option<PathBuf>,
+}
+
+impl ZenohArgs {
+    /// Whether any flag asks for a link outside the process.
+    pub fn is_external(&self) -> bool {
+        !self.connect.is_empty() || !self.listen.is_empty() || self.config.is_some()
+    }
+
+    /// The session configuration: from `--config` if given, else peer mode
+    /// with multicast scouting off and nothing listening (reachable from
+    /// nowhere); then `--connect` and `--listen` endpoints.
+    pub fn to_config(&self) -> Result<zenoh::Config, BusError> {
+        let mut config = match &self.config {
+            Some(path) => zenoh::Config::from_file(path)
+                .map_err(|e| BusError::Config(format!("{}: {e}", path.display())))?,
+            None => {
+                let mut config = zenoh::Config::default();
+                insert(&mut config, "mode", "\"peer\"")?;
+                insert(&mut config, "listen/endpoints", "[]")?;
+                config
+            }
+        };
+        if self.config.is_none() {
+            insert(&mut config, "scouting/multicast/enabled", "false")?;
+        }
+        if !self.connect.is_empty() {
+            insert(&mut config, "connect/endpoints", &json_list(&self.connect))?;
+        }
+        if !self.listen.is_empty() {
+            insert(&mut config, "listen/endpoints", &json_list(&self.listen))?;
+        }
+        Ok(config)
+    }
+
+    /// Opens a session with [`to_config`](Self::to_config).
+    pub async fn open(&self) -> Result<Session, BusError> {
+        open(self.to_config()?).await
+    }
+}
+
+fn insert(config: &mut zenoh::Config, key: &str, value: &str) -> Result<(), BusError> {
+    config
+        .insert_json5(key, value)
+        .map_err(|e| BusError::Config(format!("{key} = {value}: {e}")))
+}
+
+fn json_list(items: &[String]) -> String {
+    let quoted: Vec<String> = items.iter().map(|i| format!("{i:?}")).collect();
+    format!("[{}]", quoted.join(","))
+}
+
+/// Opens a session.
+pub async fn open(config: zenoh::Config) -> Result<Session, BusError> {
+    zenoh::open(config).await.map_err(zenoh_error("opening the session"))
+}
+
+/// Configuration of a peer for loopback tests: listens on `listen` (if any)
+/// and connects to `connect` (if any), multicast scouting off.
+pub fn loopback_args(listen: Option<String>, connect: Option<String>) -> ZenohArgs {
+    ZenohArgs {
+        connect: connect.into_iter().collect(),
+        listen: listen.into_iter().collect(),
+        config: None,
+    }
+}
+
+/// A free TCP port on 127.0.0.1 (bound and released; fine for tests).
+pub fn free_local_port() -> std::io::Result<u16> {
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
+}
+
+// ---------------------------------------------------------------------------
+// Publishing
+
+/// Publishes protobuf messages on one key.
+#[derive(Debug)]
+pub struct Publisher {
+    inner: zenoh::pubsub::Publisher<'static>,
+    key: String,
+}
+
+impl Publisher {
+    /// Declares a publisher on `key`.
+    pub async fn new(session: &Session, key: String) -> Result<Self, BusError> {
+        let inner = session
+            .declare_publisher(key.clone())
+            .await
+            .map_err(zenoh_error(format!("declaring a publisher on {key}")))?;
+        Ok(Self { inner, key })
+    }
+
+    /// Encodes and publishes `message`.
+    pub async fn put<M: Message>(&self, message: &M) -> Result<(), BusError> {
+        self.inner
+            .put(message.encode_to_vec())
+            .await
+            .map_err(zenoh_error(format!("publishing on {}", self.key)))
+    }
+
+    /// The key.
+    pub fn key(&self) -> &str {
+        &self.key
+    }
+}
+
+/// Publishes `message` on `key` once, without declaring a publisher.
+pub async fn put<M: Message>(session: &Session, key: &str, message: &M) -> Result<(), BusError> {
+    session
+        .put(key, message.encode_to_vec())
+        .await
+        .map_err(zenoh_error(format!("publishing on {key}")))
+}
+
+// ---------------------------------------------------------------------------
+// Subscribing
+
+/// Counts of refused messages, by reason; shared by a node's subscriptions.
+#[derive(Debug, Clone, Default)]
+pub struct Rejections {
+    counts: Arc<Mutex<BTreeMap<String, u64>>>,
+}
+
+impl Rejections {
+    /// Counts one refused message.
+    pub fn count(&self, reason: impl Into<String>) {
+        if let Ok(mut counts) = self.counts.lock() {
+            *counts.entry(reason.into()).or_default() += 1;
+        }
+    }
+
+    /// The counts so far, by reason.
+    pub fn snapshot(&self) -> BTreeMap<String, u64> {
+        self.counts.lock().map(|c| c.clone()).unwrap_or_default()
+    }
+
+    /// Total refused.
+    pub fn total(&self) -> u64 {
+        self.snapshot().values().sum()
+    }
+}
+
+/// A decoded, structurally valid message and the key it came on.
+#[derive(Debug, Clone)]
+pub struct Received<M> {
+    /// The key expression of the sample.
+    pub key: String,
+    /// The message.
+    pub message: M,
+}
+
+/// A subscription delivering validated messages of type `M`; invalid ones
+/// are dropped and counted in its [`Rejections`] (with a warning).
+#[derive(Debug)]
+pub struct Subscription<M> {
+    receiver: mpsc::UnboundedReceiver<Received<M>>,
+    _subscriber: zenoh::pubsub::Subscriber<()>,
+}
+
+impl<M: Message + Default + Validate + Send + 'static> Subscription<M> {
+    /// Subscribes to `key` (may contain wildcards).
+    pub async fn new(session: &Session, key: &str, rejections: Rejections) -> Result<Self, BusError> {
+        let (sender, receiver) = mpsc::unbounded_channel();
+        let subscriber = session
+            .declare_subscriber(key)
+            .callback(move |sample| {
+                let bytes = sample.payload().to_bytes();
+                match amod_proto::decode::<M>(&bytes) {
+                    Ok(message) => {
+                        let _ = sender.send(Received {
+                            key: sample.key_expr().as_str().to_owned(),
+                            message,
+                        });
+                    }
+                    Err(error) => reject(&rejections, sample.key_expr().as_str(), &error),
+                }
+            })
+            .await
+            .map_err(zenoh_error(format!("subscribing to {key}")))?;
+        Ok(Self {
+            receiver,
+            _subscriber: subscriber,
+        })
+    }
+
+    /// The next message; `None` once the session is closed.
+    pub async fn recv(&mut self) -> Option<Received<M>> {
+        self.receiver.recv().await
+    }
+
+    /// A message if one is waiting.
+    pub fn try_recv(&mut self) -> Option<Received<M>> {
+        self.receiver.try_recv().ok()
+    }
+}
+
+fn reject(rejections: &Rejections, key: &str, error: &ValidationError) {
+    tracing::warn!(key, %error, "dropped an invalid message");
+    rejections.count(format!("{}: {}", key, short_reason(error)));
+}
+
+/// A stable, short label of a validation error for counting.
+pub fn short_reason(error: &ValidationError) -> &'static str {
+    match error {
+        ValidationError::TooLarge { .. } => "too large",
+        ValidationError::Decode { .. } => "does not decode",
+        ValidationError::Missing { .. } => "missing field",
+        ValidationError::UnknownEnum { .. } => "unknown enum value",
+        ValidationError::NonFinite { .. } => "non-finite number",
+        ValidationError::Negative { .. } => "negative entry",
+        ValidationError::NotWhole { .. } => "fractional count",
+        ValidationError::WrongSize { .. } => "wrong size",
+        ValidationError::OutOfRange { .. } => "out of range",
+        ValidationError::RatioRowSum { .. } => "ratio row sum",
+        ValidationError::OriginsDestinationsDiffer { .. } => "origins differ from destinations",
+    }
+}
+
+// ---------------------------------------------------------------------------
+// Liveliness
+
+/// Declares the liveliness token `key`; it lives as long as the returned value.
+pub async fn declare_alive(session: &Session, key: String) -> Result<zenoh::liveliness::LivelinessToken, BusError> {
+    session
+        .liveliness()
+        .declare_token(key.clone())
+        .await
+        .map_err(zenoh_error(format!("declaring liveliness token {key}")))
+}
+
+/// The keys of the liveliness tokens alive now under `pattern`.
+pub async fn alive_now(session: &Session, pattern: &str) -> Result<Vec<String>, BusError> {
+    let replies = session
+        .liveliness()
+        .get(pattern)
+        .await
+        .map_err(zenoh_error(format!("querying liveliness {pattern}")))?;
+    let mut keys = Vec::new();
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.result() {
+            keys.push(sample.key_expr().as_str().to_owned());
+        }
+    }
+    keys.sort();
+    Ok(keys)
+}
+
+// ---------------------------------------------------------------------------
+// Shutdown
+
+/// Fires a [`Shutdown`].
+#[derive(Debug, Clone)]
+pub struct ShutdownTrigger(Arc<watch::Sender<bool>>);
+
+impl ShutdownTrigger {
+    /// Asks every listener to stop.
+    pub fn trigger(&self) {
+        self.0.send_replace(true);
+    }
+}
+
+/// A graceful-shutdown signal (after mini-redis): cheap to clone, every clone
+/// sees the trigger.
+#[derive(Debug, Clone)]
+pub struct Shutdown(watch::Receiver<bool>);
+
+impl Shutdown {
+    /// A new signal and its trigger.
+    pub fn new() -> (ShutdownTrigger, Shutdown) {
+        let (sender, receiver) = watch::channel(false);
+        (ShutdownTrigger(Arc::new(sender)), Shutdown(receiver))
+    }
+
+    /// A signal that never fires.
+    pub fn never() -> Shutdown {
+        let (trigger, shutdown) = Self::new();
+        std::mem::forget(trigger);
+        shutdown
+    }
+
+    /// Whether it has fired.
+    pub fn is_triggered(&self) -> bool {
+        *self.0.borrow()
+    }
+
+    /// Waits until it fires (or its trigger is gone).
+    pub async fn wait(&mut self) {
+        let _ = self.0.wait_for(|stop| *stop).await;
+    }
+}
+
+/// Fires `trigger` on SIGINT or SIGTERM (Ctrl-C elsewhere than Unix).
+pub fn trigger_on_signals(trigger: ShutdownTrigger) {
+    tokio::spawn(async move {
+        wait_for_signal().await;
+        tracing::info!("signal received: shutting down");
+        trigger.trigger();
+    });
+}
+
+#[cfg(unix)]
+async fn wait_for_signal() {
+    use tokio::signal::unix::{SignalKind, signal};
+    match (signal(SignalKind::interrupt()), signal(SignalKind::terminate())) {
+        (Ok(mut int), Ok(mut term)) => {
+            tokio::select! {
+                _ = int.recv() => {}
+                _ = term.recv() => {}
+            }
+        }
+        _ => {
+            let _ = tokio::signal::ctrl_c().await;
+        }
+    }
+}
+
+#[cfg(not(unix))]
+async fn wait_for_signal() {
+    let _ = tokio::signal::ctrl_c().await;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_config_is_an_isolated_peer() -> Result<(), BusError> {
+        let config = ZenohArgs::default().to_config()?;
+        let get = |key: &str| config.get_json(key).unwrap_or_default();
+        assert_eq!(get("mode"), "\"peer\"");
+        assert_eq!(get("scouting/multicast/enabled"), "false");
+        assert_eq!(get("listen/endpoints"), "[]");
+        let args = loopback_args(Some("tcp/127.0.0.1:7000".into()), Some("tcp/127.0.0.1:7001".into()));
+        let config = args.to_config()?;
+        assert!(config.get_json("listen/endpoints").unwrap_or_default().contains("7000"));
+        assert!(config.get_json("connect/endpoints").unwrap_or_default().contains("7001"));
+        Ok(())
+    }
+
+    #[tokio::test]
+    async fn shutdown_reaches_every_clone() {
+        let (trigger, shutdown) = Shutdown::new();
+        let mut a = shutdown.clone();
+        let waiter = tokio::spawn(async move { a.wait().await });
+        trigger.trigger();
+        assert!(waiter.await.is_ok());
+        assert!(shutdown.is_triggered());
+    }
+}

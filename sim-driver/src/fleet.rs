@@ -1,0 +1,469 @@
+//! The fleet as a Zenoh node: the bus adapter around the simulator core.
+//!
+//! At every lower-layer tick (T_l) it publishes, in this order, the vehicle
+//! snapshot of every region (`region/<r>/vehicles`), the request events since
+//! the previous tick (`requests`) and the tick itself (`clock`); every message
+//! carries the tick's sequence number, so a node acts on a tick once it holds
+//! the tick and its snapshot, whatever order they arrive in. In **lockstep**
+//! mode it then waits for the targets of every expected region node for that
+//! tick (a timeout stops the run with an error naming the silent node) and
+//! applies them in region order, so the result does not depend on arrival
+//! order; in **live** mode it never waits and applies the latest targets of
+//! each region as they come, pacing simulated time against the wall clock.
+
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+use amod_bus::{BusError, Publisher, Rejections, Session, Shutdown, Subscription};
+use amod_proto::keys::Role;
+use amod_proto::v1::{self, TargetBatch};
+use amod_proto::{KeyError, Keys};
+use amod_sim_core::{RequestEventKind, Simulator, Status, TargetReason};
+
+/// How the fleet's clock relates to the nodes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ClockMode {
+    /// Wait at every tick for every expected answer, at most `answer_timeout`.
+    Lockstep {
+        /// Longest wait for one tick's answers.
+        answer_timeout: Duration,
+    },
+    /// Never wait; run `speed` simulated seconds per wall second.
+    Live {
+        /// Simulated seconds per wall-clock second.
+        speed: f64,
+    },
+}
+
+/// What the fleet node needs besides the simulator.
+#[derive(Debug, Clone)]
+pub struct FleetConfig {
+    /// The deployment name (`amod/<fleet>/…`).
+    pub fleet: String,
+    /// The run's seed, carried on every tick.
+    pub seed: u64,
+    /// Lockstep or live.
+    pub mode: ClockMode,
+    /// Region nodes whose targets are expected at every tick.
+    pub expected_regions: Vec<u32>,
+    /// Targets are applied (and, in lockstep, awaited) from this simulated time on.
+    pub control_from_s: f64,
+    /// End of the run, simulated seconds.
+    pub end_s: f64,
+    /// Longest wait for the expected nodes' liveliness tokens at start.
+    pub startup_timeout: Duration,
+}
+
+/// Why a fleet run stopped early.
+#[derive(Debug, thiserror::Error)]
+pub enum FleetError {
+    /// The bus failed.
+    #[error(transparent)]
+    Bus(#[from] BusError),
+    /// The fleet name is not a valid key chunk.
+    #[error(transparent)]
+    Key(#[from] KeyError),
+    /// An expected node did not answer a tick in time.
+    #[error(
+        "region node {region} did not answer tick {tick} (sim time {sim_time_s} s) within {timeout:?}: nothing valid arrived on {key}"
+    )]
+    Silent {
+        /// The region.
+        region: u32,
+        /// The tick's sequence number.
+        tick: u64,
+        /// Its simulated time.
+        sim_time_s: f64,
+        /// The wait.
+        timeout: Duration,
+        /// The key it should answer on.
+        key: String,
+    },
+    /// Expected nodes never declared their liveliness token.
+    #[error("region nodes {missing:?} are not running: no liveliness token on {pattern} after {timeout:?}")]
+    NotRunning {
+        /// The regions missing.
+        missing: Vec<u32>,
+        /// The liveliness key pattern.
+        pattern: String,
+        /// The wait.
+        timeout: Duration,
+    },
+    /// A shutdown signal arrived.
+    #[error("interrupted at simulated time {sim_time_s:.0} s")]
+    Interrupted {
+        /// Where the run stopped.
+        sim_time_s: f64,
+    },
+}
+
+/// Bus-side counters of a run.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FleetStats {
+    /// Ticks published.
+    pub ticks: u64,
+    /// Refused messages by reason.
+    pub rejected: BTreeMap<String, u64>,
+    /// Valid messages that came too late or for another tick.
+    pub stale_messages: u64,
+    /// Commands for vehicles that were no longer empty.
+    pub stale_targets: u64,
+    /// Commands applied.
+    pub targets_applied: u64,
+    /// Wall time spent publishing and waiting for answers.
+    pub bus: Duration,
+    /// Wall time spent simulating.
+    pub simulate: Duration,
+    /// Wall time until the evaluation window began.
+    pub warmup: Duration,
+    /// Whole run.
+    pub wall: Duration,
+}
+
+/// A progress callback: simulated time and the end.
+pub type Progress<'a> = &'a mut dyn FnMut(f64, f64);
+
+fn status(s: Status) -> v1::VehicleStatus {
+    match s {
+        Status::Idle => v1::VehicleStatus::Idle,
+        Status::Relocating(_) => v1::VehicleStatus::Relocating,
+        Status::ToPickup => v1::VehicleStatus::ToPickup,
+        Status::Occupied => v1::VehicleStatus::Occupied,
+    }
+}
+
+fn event_kind(k: RequestEventKind) -> v1::RequestEventKind {
+    match k {
+        RequestEventKind::Issued => v1::RequestEventKind::Issued,
+        RequestEventKind::Matched => v1::RequestEventKind::Matched,
+        RequestEventKind::PickedUp => v1::RequestEventKind::PickedUp,
+        RequestEventKind::Cancelled => v1::RequestEventKind::Cancelled,
+    }
+}
+
+fn millis(seconds: f64) -> u64 {
+    (seconds * 1000.0).round().max(0.0) as u64
+}
+
+/// The snapshots of every region at this instant.
+pub fn snapshots(sim: &Simulator, tick_seq: u64) -> Vec<v1::RegionVehicles> {
+    let city = sim.city();
+    let osm = |node: u32| city.network.node(node).osm_id;
+    let mut out: Vec<v1::RegionVehicles> = (0..city.partition.count() as u32)
+        .map(|region| v1::RegionVehicles {
+            tick_seq,
+            region,
+            vehicles: Vec::new(),
+        })
+        .collect();
+    for (i, v) in sim.vehicles().iter().enumerate() {
+        let region = sim.region_of_vehicle(i) as usize;
+        out[region].vehicles.push(v1::VehicleState {
+            id: i as u32 + 1,
+            node: osm(v.at),
+            next_node: osm(v.next),
+            eta_s: v.remaining_s(),
+            status: status(v.status) as i32,
+            newly_empty: v.newly_empty,
+            target_node: if v.destination == amod_sim_core::vehicle::NO_NODE {
+                0
+            } else {
+                osm(v.destination)
+            },
+        });
+    }
+    out
+}
+
+/// Checks the city-level facts of a batch (its region, its vehicles, its
+/// nodes) and turns it into dense commands.
+fn city_check(
+    sim: &Simulator,
+    region: u32,
+    batch: &TargetBatch,
+) -> Result<Vec<(usize, u32, Option<TargetReason>)>, &'static str> {
+    if batch.region != region {
+        return Err("region differs from its key");
+    }
+    if region as usize >= sim.city().partition.count() {
+        return Err("unknown region");
+    }
+    let vehicles = sim.vehicles().len();
+    batch
+        .targets
+        .iter()
+        .map(|t| {
+            let vehicle = t.vehicle_id as usize;
+            if vehicle == 0 || vehicle > vehicles {
+                return Err("unknown vehicle");
+            }
+            let node = sim.city().network.index_of(t.node).ok_or("unknown node")?;
+            let reason = match v1::TargetReason::try_from(t.reason) {
+                Ok(v1::TargetReason::Relocate) => Some(TargetReason::Transfer),
+                Ok(v1::TargetReason::Coverage) => Some(TargetReason::Coverage),
+                Ok(v1::TargetReason::Lp) => Some(TargetReason::Lp),
+                Ok(v1::TargetReason::Stay) => None,
+                _ => return Err("unknown reason"),
+            };
+            Ok((vehicle - 1, node, reason))
+        })
+        .collect()
+}
+
+struct Bus {
+    keys: Keys,
+    clock: Publisher,
+    requests: Publisher,
+    regions: Vec<Publisher>,
+    targets: Subscription<TargetBatch>,
+    rejections: Rejections,
+}
+
+impl Bus {
+    async fn new(session: &Session, keys: Keys, regions: usize) -> Result<Self, BusError> {
+        let rejections = Rejections::default();
+        let mut region_publishers = Vec::with_capacity(regions);
+        for r in 0..regions as u32 {
+            region_publishers.push(Publisher::new(session, keys.region_vehicles(r)).await?);
+        }
+        Ok(Self {
+            clock: Publisher::new(session, keys.clock()).await?,
+            requests: Publisher::new(session, keys.requests()).await?,
+            regions: region_publishers,
+            targets: Subscription::new(session, &keys.all_region_targets(), rejections.clone()).await?,
+            rejections,
+            keys,
+        })
+    }
+
+    async fn publish_tick(&self, sim: &mut Simulator, tick: &v1::Tick) -> Result<(), BusError> {
+        for (snapshot, publisher) in snapshots(sim, tick.seq).iter().zip(&self.regions) {
+            publisher.put(snapshot).await?;
+        }
+        sim.clear_newly_empty();
+        let city = sim.city().clone();
+        let osm = |node: u32| city.network.node(node).osm_id;
+        let events = v1::RequestEvents {
+            tick_seq: tick.seq,
+            events: sim
+                .drain_events()
+                .into_iter()
+                .map(|e| {
+                    let request = sim.requests()[e.request];
+                    v1::RequestEvent {
+                        request_id: request.id,
+                        kind: event_kind(e.kind) as i32,
+                        origin: osm(request.origin),
+                        destination: osm(request.destination),
+                        issue_time_ms: millis(request.issue_s),
+                        vehicle_id: e.vehicle.map_or(0, |v| v as u32 + 1),
+                    }
+                })
+                .collect(),
+        };
+        self.requests.put(&events).await?;
+        self.clock.put(tick).await
+    }
+}
+
+/// Waits until every expected region node has declared its liveliness token.
+async fn wait_for_nodes(session: &Session, keys: &Keys, config: &FleetConfig, shutdown: &mut Shutdown) -> Result<(), FleetError> {
+    if config.expected_regions.is_empty() {
+        return Ok(());
+    }
+    let pattern = keys.all_alive(Role::Coverage);
+    let start = Instant::now();
+    loop {
+        let alive = amod_bus::alive_now(session, &pattern).await?;
+        let missing: Vec<u32> = config
+            .expected_regions
+            .iter()
+            .copied()
+            .filter(|r| !alive.contains(&keys.alive(Role::Coverage, &r.to_string())))
+            .collect();
+        if missing.is_empty() {
+            return Ok(());
+        }
+        if start.elapsed() >= config.startup_timeout {
+            return Err(FleetError::NotRunning {
+                missing,
+                pattern,
+                timeout: config.startup_timeout,
+            });
+        }
+        tokio::select! {
+            _ = tokio::time::sleep(Duration::from_millis(50)) => {}
+            _ = shutdown.wait() => return Err(FleetError::Interrupted { sim_time_s: 0.0 }),
+        }
+    }
+}
+
+/// Runs the fleet node until `config.end_s`: the simulator is driven tick by
+/// tick and talks to the nodes only over `session`.
+pub async fn run(
+    session: &Session,
+    sim: &mut Simulator,
+    config: &FleetConfig,
+    mut shutdown: Shutdown,
+    progress: Progress<'_>,
+) -> Result<FleetStats, FleetError> {
+    let started = Instant::now();
+    let keys = Keys::new(&config.fleet)?;
+    let city = sim.city().clone();
+    let scenario = &city.scenario;
+    let mut bus = Bus::new(session, keys.clone(), city.partition.count()).await?;
+    let _token = amod_bus::declare_alive(session, keys.alive(Role::Fleet, "sim")).await?;
+    wait_for_nodes(session, &keys, config, &mut shutdown).await?;
+
+    let tick_s = scenario.lower.step_s;
+    let ticks_per_upper = (scenario.upper.step_s / tick_s).round() as u64;
+    let mut stats = FleetStats::default();
+    let mut warmup_done = false;
+    let mut last_applied: BTreeMap<u32, u64> = BTreeMap::new();
+    let wall_start = Instant::now();
+    let sim_start = sim.time_s();
+    let mut seq = 0u64;
+    while sim.time_s() < config.end_s - 1e-9 {
+        if shutdown.is_triggered() {
+            return Err(FleetError::Interrupted { sim_time_s: sim.time_s() });
+        }
+        if !warmup_done && sim.time_s() >= sim.params().window.0 {
+            stats.warmup = started.elapsed();
+            warmup_done = true;
+        }
+        seq += 1;
+        let k = seq - 1;
+        let upper_due = k > 0 && k % ticks_per_upper == 0;
+        let tick = v1::Tick {
+            seq,
+            sim_time_ms: millis(sim.time_s()),
+            lower_due: true,
+            upper_due,
+            upper_step: if upper_due { k / ticks_per_upper } else { 0 },
+            run_seed: config.seed,
+            lockstep: matches!(config.mode, ClockMode::Lockstep { .. }),
+        };
+        let bus_start = Instant::now();
+        bus.publish_tick(sim, &tick).await?;
+        let controlled = sim.time_s() >= config.control_from_s - 1e-9;
+        match config.mode {
+            ClockMode::Lockstep { answer_timeout } if controlled && !config.expected_regions.is_empty() => {
+                let answers = collect_answers(&mut bus, sim, config, &tick, answer_timeout, &mut shutdown, &mut stats).await?;
+                for commands in answers.values() {
+                    apply(sim, commands, &mut stats);
+                }
+            }
+            ClockMode::Lockstep { .. } => drain_stale(&mut bus, &mut stats),
+            ClockMode::Live { .. } => {
+                while let Some(received) = bus.targets.try_recv() {
+                    let Some(region) = bus.keys.region_of(&received.key) else {
+                        bus.rejections.count("targets on an unexpected key");
+                        continue;
+                    };
+                    let batch = received.message;
+                    if !controlled || last_applied.get(&region).is_some_and(|&s| batch.tick_seq <= s) {
+                        stats.stale_messages += 1;
+                        continue;
+                    }
+                    match city_check(sim, region, &batch) {
+                        Ok(commands) => {
+                            last_applied.insert(region, batch.tick_seq);
+                            apply(sim, &commands, &mut stats);
+                        }
+                        Err(reason) => bus.rejections.count(format!("region/{region}/targets: {reason}")),
+                    }
+                }
+            }
+        }
+        stats.bus += bus_start.elapsed();
+        stats.ticks += 1;
+        let sim_start_wall = Instant::now();
+        let next = (sim.time_s() + tick_s).min(config.end_s);
+        sim.advance_to(next);
+        stats.simulate += sim_start_wall.elapsed();
+        progress(sim.time_s(), config.end_s);
+        if let ClockMode::Live { speed } = config.mode {
+            let due = wall_start + Duration::from_secs_f64((sim.time_s() - sim_start) / speed);
+            tokio::select! {
+                _ = tokio::time::sleep_until(due.into()) => {}
+                _ = shutdown.wait() => return Err(FleetError::Interrupted { sim_time_s: sim.time_s() }),
+            }
+        }
+    }
+    if !warmup_done {
+        stats.warmup = started.elapsed();
+    }
+    stats.rejected = bus.rejections.snapshot();
+    stats.wall = started.elapsed();
+    Ok(stats)
+}
+
+fn apply(sim: &mut Simulator, commands: &[(usize, u32, Option<TargetReason>)], stats: &mut FleetStats) {
+    for &(vehicle, node, reason) in commands {
+        match sim.apply_target(vehicle, node, reason) {
+            Ok(()) => stats.targets_applied += 1,
+            Err(_) => stats.stale_targets += 1,
+        }
+    }
+}
+
+fn drain_stale(bus: &mut Bus, stats: &mut FleetStats) {
+    while bus.targets.try_recv().is_some() {
+        stats.stale_messages += 1;
+    }
+}
+
+type Commands = Vec<(usize, u32, Option<TargetReason>)>;
+
+/// Waits for the answer of every expected region to `tick`; returns the
+/// commands by region (applied in region order by the caller).
+async fn collect_answers(
+    bus: &mut Bus,
+    sim: &Simulator,
+    config: &FleetConfig,
+    tick: &v1::Tick,
+    timeout: Duration,
+    shutdown: &mut Shutdown,
+    stats: &mut FleetStats,
+) -> Result<BTreeMap<u32, Commands>, FleetError> {
+    let mut answers: BTreeMap<u32, Commands> = BTreeMap::new();
+    let deadline = tokio::time::Instant::now() + timeout;
+    while answers.len() < config.expected_regions.len() {
+        let received = tokio::select! {
+            received = bus.targets.recv() => received,
+            _ = tokio::time::sleep_until(deadline) => None,
+            _ = shutdown.wait() => return Err(FleetError::Interrupted { sim_time_s: sim.time_s() }),
+        };
+        let Some(received) = received else {
+            let region = config
+                .expected_regions
+                .iter()
+                .copied()
+                .find(|r| !answers.contains_key(r))
+                .unwrap_or_default();
+            return Err(FleetError::Silent {
+                region,
+                tick: tick.seq,
+                sim_time_s: sim.time_s(),
+                timeout,
+                key: bus.keys.region_targets(region),
+            });
+        };
+        let Some(region) = bus.keys.region_of(&received.key) else {
+            bus.rejections.count("targets on an unexpected key");
+            continue;
+        };
+        let batch = received.message;
+        if batch.tick_seq != tick.seq || !config.expected_regions.contains(&region) || answers.contains_key(&region) {
+            stats.stale_messages += 1;
+            continue;
+        }
+        match city_check(sim, region, &batch) {
+            Ok(commands) => {
+                answers.insert(region, commands);
+            }
+            Err(reason) => bus.rejections.count(format!("region/{region}/targets: {reason}")),
+        }
+    }
+    Ok(answers)
+}

@@ -1,0 +1,277 @@
+//! `amod-sim run`: one simulation of a scenario under a policy, over Zenoh.
+
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Duration;
+
+use amod_bus::{Session, Shutdown};
+use amod_city::City;
+use amod_sim_core::sim::uniform_fleet;
+use amod_sim_core::{SimParams, Simulator};
+use serde::Serialize;
+
+use crate::fleet::{self, ClockMode, FleetConfig, FleetError, FleetStats, Progress};
+
+/// The repositioning policies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, clap::ValueEnum, Serialize)]
+pub enum Policy {
+    /// No control: empty vehicles stay where they are.
+    #[value(name = "none")]
+    #[serde(rename = "none")]
+    None,
+    /// Coverage control inside each region (region nodes), no transfers.
+    #[value(name = "lower")]
+    #[serde(rename = "lower")]
+    Lower,
+    /// DeePC transfers between regions, no guidance inside them.
+    #[value(name = "upper")]
+    #[serde(rename = "upper")]
+    Upper,
+    /// The full hierarchy: DeePC transfers and coverage control.
+    #[value(name = "upper+lower")]
+    #[serde(rename = "upper+lower")]
+    UpperLower,
+    /// The LP baseline (Alonso-Mora et al. 2017).
+    #[value(name = "lp")]
+    #[serde(rename = "lp")]
+    Lp,
+}
+
+impl Policy {
+    /// The name used on the command line and in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Policy::None => "none",
+            Policy::Lower => "lower",
+            Policy::Upper => "upper",
+            Policy::UpperLower => "upper+lower",
+            Policy::Lp => "lp",
+        }
+    }
+
+    /// Whether this build can run it.
+    pub fn is_available(self) -> bool {
+        matches!(self, Policy::None)
+    }
+
+    /// Region nodes whose answers the fleet waits for at every tick.
+    pub fn expected_regions(self, regions: usize) -> Vec<u32> {
+        match self {
+            Policy::None | Policy::Lp => Vec::new(),
+            Policy::Lower | Policy::Upper | Policy::UpperLower => (0..regions as u32).collect(),
+        }
+    }
+}
+
+/// One run's settings besides the city.
+#[derive(Debug, Clone)]
+pub struct RunSettings {
+    /// The policy.
+    pub policy: Policy,
+    /// The seed of the fleet and the requests.
+    pub seed: u64,
+    /// Fleet size (the scenario's unless overridden).
+    pub vehicles: usize,
+    /// Lockstep or live.
+    pub mode: ClockMode,
+    /// Deployment name on the bus.
+    pub fleet: String,
+    /// Longest wait for the nodes at start.
+    pub startup_timeout: Duration,
+}
+
+/// What a run prints with `--json`. Timing keys are `wall_s` and those
+/// ending in `_ms` or `_us`; every other key is identical for the same
+/// scenario, policy and seed.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunReport {
+    /// Scenario name.
+    pub scenario: String,
+    /// Policy name.
+    pub policy: &'static str,
+    /// Seed.
+    pub seed: u64,
+    /// Fleet size.
+    pub vehicles: usize,
+    /// Requests issued in the window.
+    pub requests: u64,
+    /// Of them, matched.
+    pub answered: u64,
+    /// Of them, cancelled.
+    pub cancelled: u64,
+    /// answered / requests.
+    pub answer_rate: f64,
+    /// Mean issue → pickup time of answered requests, seconds.
+    pub mean_wait_s: f64,
+    /// Empty km driven under commands in the window.
+    pub rebalancing_km: f64,
+    /// serving / (serving + idle): see docs/simulator.md.
+    pub vur: f64,
+    /// serving / all vehicle time.
+    pub serving_share: f64,
+    /// Cancellations by origin region.
+    pub cancelled_by_region: Vec<u64>,
+    /// Requests issued in the window by origin region.
+    pub requests_by_region: Vec<u64>,
+    /// Inter-region relocations carried out (R × R).
+    pub relocations: Vec<Vec<u64>>,
+    /// Offered load of the window's requests.
+    pub offered_load: f64,
+    /// Invalid messages dropped.
+    pub rejected_messages: u64,
+    /// The same, by reason.
+    pub rejected_by_reason: std::collections::BTreeMap<String, u64>,
+    /// Valid messages for another tick, dropped.
+    pub stale_messages: u64,
+    /// Commands for vehicles no longer empty.
+    pub stale_targets: u64,
+    /// Commands applied.
+    pub targets_applied: u64,
+    /// Ticks published.
+    pub ticks: u64,
+    /// Warm-up, simulated seconds.
+    pub warmup_s: f64,
+    /// Evaluation window, simulated seconds.
+    pub window_s: f64,
+    /// Simulated time at the end.
+    pub sim_end_s: f64,
+    /// Wall time of the run (excluding the city's loading), seconds.
+    pub wall_s: f64,
+    /// Wall time of the warm-up.
+    pub warmup_wall_ms: f64,
+    /// Wall time spent publishing and waiting for answers.
+    pub bus_ms: f64,
+    /// Wall time spent simulating.
+    pub simulate_ms: f64,
+    /// Bus time per tick.
+    pub bus_per_tick_us: f64,
+    /// Loading the city.
+    pub load_ms: f64,
+}
+
+/// Why a run cannot be done.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The policy is not in this build yet.
+    #[error("policy `{0}` is not available yet (only `none` is); see the project's issues")]
+    Unavailable(&'static str),
+    /// The fleet node failed.
+    #[error(transparent)]
+    Fleet(#[from] FleetError),
+}
+
+/// The end of a run: the scenario's horizon, and at least until every
+/// request of the window is settled.
+pub fn end_s(city: &City, params: &SimParams) -> f64 {
+    city.scenario.horizon_s().max(params.settled_s())
+}
+
+/// A run ready to start: the simulator at time 0, the fleet node's
+/// configuration (which callers may adjust, e.g. the expected nodes) and the
+/// offered load of the request stream.
+pub fn prepare(city: &Arc<City>, settings: &RunSettings) -> (Simulator, FleetConfig, f64) {
+    let params = SimParams::from_scenario(&city.scenario);
+    let requests = city.requests(settings.seed);
+    let offered_load = city.offered_load(&requests, settings.vehicles);
+    let fleet_nodes = uniform_fleet(city, settings.vehicles, settings.seed);
+    let end = end_s(city, &params);
+    let sim = Simulator::new(city.clone(), params, requests, &fleet_nodes);
+    let config = FleetConfig {
+        fleet: settings.fleet.clone(),
+        seed: settings.seed,
+        mode: settings.mode,
+        expected_regions: settings.policy.expected_regions(city.partition.count()),
+        // Until the data-collection policy exists, the warm-up is the same
+        // uncontrolled fleet for every policy.
+        control_from_s: city.scenario.window().0,
+        end_s: end,
+        startup_timeout: settings.startup_timeout,
+    };
+    (sim, config, offered_load)
+}
+
+/// Runs the fleet (with its simulator) on `session`. The nodes the policy
+/// needs must already be running on the bus (embedded or external).
+pub async fn run(
+    session: &Session,
+    city: Arc<City>,
+    settings: &RunSettings,
+    shutdown: Shutdown,
+    progress: Progress<'_>,
+) -> Result<(RunReport, Simulator), RunError> {
+    if !settings.policy.is_available() {
+        return Err(RunError::Unavailable(settings.policy.name()));
+    }
+    let (mut sim, config, offered_load) = prepare(&city, settings);
+    let stats = fleet::run(session, &mut sim, &config, shutdown, progress).await?;
+    Ok((report(&city, settings, &sim, &stats, offered_load), sim))
+}
+
+/// Assembles the report of a finished run.
+pub fn report(city: &City, settings: &RunSettings, sim: &Simulator, stats: &FleetStats, offered_load: f64) -> RunReport {
+    let summary = sim.metrics().summary();
+    let ms = |d: Duration| d.as_secs_f64() * 1000.0;
+    RunReport {
+        scenario: city.scenario.name.clone(),
+        policy: settings.policy.name(),
+        seed: settings.seed,
+        vehicles: settings.vehicles,
+        requests: summary.requests,
+        answered: summary.answered,
+        cancelled: summary.cancelled,
+        answer_rate: summary.answer_rate,
+        mean_wait_s: summary.mean_wait_s,
+        rebalancing_km: summary.rebalancing_km,
+        vur: summary.vur,
+        serving_share: summary.serving_share,
+        cancelled_by_region: summary.cancelled_by_region,
+        requests_by_region: sim.metrics().requests_by_region.clone(),
+        relocations: sim.metrics().relocations.clone(),
+        offered_load,
+        rejected_messages: stats.rejected.values().sum(),
+        rejected_by_reason: stats.rejected.clone(),
+        stale_messages: stats.stale_messages,
+        stale_targets: stats.stale_targets,
+        targets_applied: stats.targets_applied,
+        ticks: stats.ticks,
+        warmup_s: city.scenario.time.warmup_s,
+        window_s: city.scenario.time.window_s,
+        sim_end_s: sim.time_s(),
+        wall_s: stats.wall.as_secs_f64(),
+        warmup_wall_ms: ms(stats.warmup),
+        bus_ms: ms(stats.bus),
+        simulate_ms: ms(stats.simulate),
+        bus_per_tick_us: if stats.ticks > 0 { stats.bus.as_secs_f64() * 1e6 / stats.ticks as f64 } else { 0.0 },
+        load_ms: city.timings.load_ms + city.timings.apsp_ms + city.timings.regions_ms + city.timings.demand_ms,
+    }
+}
+
+/// Writes the time series of a run as CSV files into `dir`:
+/// `empty_by_region.csv` (empty vehicles per region per minute) and
+/// `states.csv` (vehicles per state per minute). Minutes count from the
+/// start of the evaluation window (negative during the warm-up).
+pub fn write_series(dir: &Path, sim: &Simulator) -> std::io::Result<()> {
+    use std::fmt::Write as _;
+    std::fs::create_dir_all(dir)?;
+    let window_start = sim.params().window.0;
+    let regions = sim.city().partition.count();
+    let mut empty = String::from("minute,in_window");
+    for r in 0..regions {
+        let _ = write!(empty, ",region_{r}");
+    }
+    empty.push_str(",total\n");
+    let mut states = String::from("minute,in_window,idle,relocating,to_pickup,occupied\n");
+    let (w0, w1) = sim.params().window;
+    for s in sim.samples() {
+        let minute = (s.time_s - window_start) / 60.0;
+        let in_window = u8::from(s.time_s >= w0 && s.time_s < w1);
+        let _ = write!(empty, "{minute},{in_window}");
+        for e in &s.empty_by_region {
+            let _ = write!(empty, ",{e}");
+        }
+        let _ = writeln!(empty, ",{}", s.empty_by_region.iter().sum::<u32>());
+        let _ = writeln!(states, "{minute},{in_window},{},{},{},{}", s.idle, s.relocating, s.to_pickup, s.occupied);
+    }
+    std::fs::write(dir.join("empty_by_region.csv"), empty)?;
+    std::fs::write(dir.join("states.csv"), states)
+}
