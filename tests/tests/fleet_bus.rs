@@ -1,0 +1,163 @@
+//! The fleet node and a stand-in region node on separate Zenoh sessions
+//! linked over loopback TCP: a short lockstep run, its reproducibility, the
+//! timeout that names a silent node, and invalid messages dropped and counted.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use amod_bus::{Session, Shutdown};
+use amod_city::{City, Scenario};
+use amod_tests::workspace_file;
+use sim_driver::fleet::{self, ClockMode, FleetError, FleetStats};
+use sim_driver::run::{self as runs, Policy, RunSettings};
+use sim_driver::stand_in::{self, Behaviour};
+
+/// The built-in city with a short time frame: 10 min warm-up, 30 min window.
+fn short_city() -> Arc<City> {
+    let mut scenario = match Scenario::read(&workspace_file("scenarios/builtin.toml")) {
+        Ok(s) => s,
+        Err(e) => panic!("{e}"),
+    };
+    scenario.time.warmup_s = 600.0;
+    scenario.time.window_s = 1800.0;
+    scenario.upper.horizon = 1;
+    match City::load(&scenario, None) {
+        Ok(city) => Arc::new(city),
+        Err(e) => panic!("{e}"),
+    }
+}
+
+/// Two sessions: the fleet's, listening on a free loopback port, and the
+/// node's, connected to it.
+async fn linked_sessions() -> (Session, Session) {
+    let port = match amod_bus::free_local_port() {
+        Ok(p) => p,
+        Err(e) => panic!("no free port: {e}"),
+    };
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let fleet = amod_bus::loopback_args(Some(endpoint.clone()), None).open().await;
+    let node = amod_bus::loopback_args(None, Some(endpoint)).open().await;
+    match (fleet, node) {
+        (Ok(f), Ok(n)) => (f, n),
+        (Err(e), _) | (_, Err(e)) => panic!("{e}"),
+    }
+}
+
+fn settings(fleet: &str, timeout: Duration) -> RunSettings {
+    RunSettings {
+        policy: Policy::None,
+        seed: 3,
+        vehicles: 300,
+        mode: ClockMode::Lockstep { answer_timeout: timeout },
+        fleet: fleet.to_owned(),
+        startup_timeout: Duration::from_secs(10),
+    }
+}
+
+/// Runs the fleet against a stand-in answering for every region; with
+/// `rogue`, a third party publishes garbage on region 0's targets key at
+/// every tick.
+async fn run_with_stand_in(
+    city: &Arc<City>,
+    fleet_name: &str,
+    behaviour: Behaviour,
+    timeout: Duration,
+    rogue: bool,
+) -> (Result<FleetStats, FleetError>, amod_sim_core::Simulator) {
+    let (fleet_session, node_session) = linked_sessions().await;
+    let (trigger, shutdown) = Shutdown::new();
+    let regions: Vec<u32> = (0..city.partition.count() as u32).collect();
+    let node = tokio::spawn(stand_in::run(node_session.clone(), fleet_name.to_owned(), regions.clone(), behaviour, shutdown.clone()));
+    if rogue {
+        let keys = match amod_proto::Keys::new(fleet_name) {
+            Ok(k) => k,
+            Err(e) => panic!("{e}"),
+        };
+        let session = node_session.clone();
+        let mut stop = shutdown.clone();
+        tokio::spawn(async move {
+            let Ok(clock) = session.declare_subscriber(keys.clock()).await else { return };
+            loop {
+                tokio::select! {
+                    tick = clock.recv_async() => if tick.is_err() { return },
+                    _ = stop.wait() => return,
+                }
+                // Not a TargetBatch at all, then one that names no vehicle.
+                let _ = session.put(keys.region_targets(0), vec![0xff, 0x01]).await;
+                let _ = session.put(keys.region_targets(0), Vec::<u8>::new()).await;
+            }
+        });
+    }
+    let (mut sim, mut config, _) = runs::prepare(city, &settings(fleet_name, timeout));
+    config.expected_regions = regions;
+    config.control_from_s = 0.0;
+    let result = fleet::run(&fleet_session, &mut sim, &config, shutdown, &mut |_, _| {}).await;
+    trigger.trigger();
+    let _ = node.await;
+    let _ = node_session.close().await;
+    let _ = fleet_session.close().await;
+    (result, sim)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn lockstep_run_with_a_stand_in_over_tcp_is_reproducible() {
+    let city = short_city();
+    let fleet = format!("test-lockstep-{}", std::process::id());
+    let (first, sim_a) = run_with_stand_in(&city, &format!("{fleet}-a"), Behaviour::Gather, Duration::from_secs(10), false).await;
+    let stats = match first {
+        Ok(s) => s,
+        Err(e) => panic!("{e}"),
+    };
+    // Every tick was answered and the targets were applied.
+    assert!(stats.ticks > 50, "{} ticks", stats.ticks);
+    assert!(stats.targets_applied > 0);
+    assert_eq!(stats.rejected.values().sum::<u64>(), 0);
+    let a = sim_a.metrics().clone();
+    assert!(a.coverage_m > 0.0, "the stand-in's coverage targets moved vehicles");
+    assert!(a.requests > 0 && a.answered > 0);
+    let (second, sim_b) = run_with_stand_in(&city, &format!("{fleet}-b"), Behaviour::Gather, Duration::from_secs(10), false).await;
+    assert!(second.is_ok());
+    assert_eq!(&a, sim_b.metrics(), "same scenario, policy and seed must give the same metrics");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn silent_node_stops_the_run_with_an_error_naming_it() {
+    let city = short_city();
+    let fleet = format!("test-silent-{}", std::process::id());
+    let (result, _) = run_with_stand_in(&city, &fleet, Behaviour::Silent, Duration::from_millis(500), false).await;
+    match result {
+        Err(FleetError::Silent { region, tick, key, .. }) => {
+            assert_eq!((region, tick), (0, 1));
+            assert_eq!(key, format!("amod/{fleet}/region/0/targets"));
+        }
+        other => panic!("expected a timeout naming region 0, got {other:?}"),
+    }
+    let message = FleetError::Silent {
+        region: 0,
+        tick: 1,
+        sim_time_s: 0.0,
+        timeout: Duration::from_millis(500),
+        key: "k".into(),
+    }
+    .to_string();
+    assert!(message.contains("region node 0 did not answer tick 1"), "{message}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn invalid_messages_are_dropped_counted_and_never_applied() {
+    let city = short_city();
+    let fleet = format!("test-rogue-{}", std::process::id());
+    let (result, sim) = run_with_stand_in(&city, &fleet, Behaviour::Empty, Duration::from_secs(10), true).await;
+    let stats = match result {
+        Ok(s) => s,
+        Err(e) => panic!("{e}"),
+    };
+    let rejected: u64 = stats.rejected.values().sum();
+    // Two bad payloads per tick, each refused (a few may race the end of the run).
+    assert!(rejected >= stats.ticks, "{rejected} rejected over {} ticks: {:?}", stats.ticks, stats.rejected);
+    assert!(stats.rejected.keys().any(|k| k.contains("does not decode")));
+    assert!(stats.rejected.keys().any(|k| k.contains("missing field")));
+    // The stand-in sends no targets: nothing was applied, nobody relocated.
+    assert_eq!(stats.targets_applied, 0);
+    assert_eq!(sim.metrics().coverage_m, 0.0);
+}
