@@ -116,7 +116,14 @@ pub struct Simulator {
     requests: Vec<Request>,
     states: Vec<RequestState>,
     next_request: usize,
-    pending: Vec<usize>,
+    /// Requests in the pool, in issue order, with the availability version of
+    /// their last failed search (`u64::MAX`: never searched).
+    pending: Vec<(usize, u64)>,
+    /// Bumped whenever a vehicle becomes available or an available vehicle
+    /// moves: a search that failed can only succeed after a change.
+    availability_version: u64,
+    /// The version the buckets were built at.
+    buckets_version: u64,
     events: Vec<RequestEvent>,
     metrics: Metrics,
     samples: Vec<Sample>,
@@ -126,6 +133,7 @@ pub struct Simulator {
     /// Available vehicles grouped by the node they are at or heading to (CSR).
     bucket_start: Vec<u32>,
     bucket_vehicles: Vec<u32>,
+    bucket_fill: Vec<u32>,
     /// Region where each vehicle's current transfer began.
     transfer_from: Vec<u32>,
 }
@@ -163,6 +171,9 @@ impl Simulator {
             transfer_from: vec![0; fleet.len()],
             bucket_start: vec![0; n + 1],
             bucket_vehicles: Vec::with_capacity(fleet.len()),
+            bucket_fill: vec![0; n + 1],
+            availability_version: 0,
+            buckets_version: u64::MAX,
             metrics: Metrics::new(regions),
             next_sample_s: 0.0,
             samples: Vec::new(),
@@ -227,9 +238,9 @@ impl Simulator {
         self.vehicles.iter_mut().for_each(|v| v.newly_empty = false);
     }
 
-    /// Requests waiting in the pool.
-    pub fn pending(&self) -> &[usize] {
-        &self.pending
+    /// Requests waiting in the pool, in issue order.
+    pub fn pending(&self) -> impl Iterator<Item = usize> + '_ {
+        self.pending.iter().map(|&(r, _)| r)
     }
 
     /// Advances in steps until the time reaches `t` (or passes it by less
@@ -258,7 +269,7 @@ impl Simulator {
             let index = self.next_request;
             self.next_request += 1;
             let request = self.requests[index];
-            self.pending.push(index);
+            self.pending.push((index, u64::MAX));
             self.events.push(RequestEvent {
                 request: index,
                 kind: RequestEventKind::Issued,
@@ -353,6 +364,9 @@ impl Simulator {
             if weight > 0.0 {
                 self.metrics.spend(status, drive * weight, metres * weight);
             }
+            if status.is_available() && drive > 0.0 {
+                self.availability_version += 1;
+            }
         }
         if budget > 0.0 && weight > 0.0 {
             self.metrics.spend(self.vehicles[i].status, budget * weight, 0.0);
@@ -400,6 +414,7 @@ impl Simulator {
                 v.destination = NO_NODE;
                 v.request = None;
                 v.newly_empty = true;
+                self.availability_version += 1;
             }
             Status::Idle => self.vehicles[i].destination = NO_NODE,
         }
@@ -407,6 +422,11 @@ impl Simulator {
 
     /// Groups the available vehicles by the node they are at or heading to.
     fn rebuild_buckets(&mut self) {
+        if self.buckets_version == self.availability_version {
+            // Only assignments since: their vehicles are skipped by status.
+            return;
+        }
+        self.buckets_version = self.availability_version;
         let n = self.city.network.node_count();
         self.bucket_start.iter_mut().for_each(|c| *c = 0);
         for v in &self.vehicles {
@@ -417,7 +437,8 @@ impl Simulator {
         for k in 0..n {
             self.bucket_start[k + 1] += self.bucket_start[k];
         }
-        let mut fill = self.bucket_start.clone();
+        self.bucket_fill.copy_from_slice(&self.bucket_start);
+        let fill = &mut self.bucket_fill;
         self.bucket_vehicles.clear();
         self.bucket_vehicles.resize(self.bucket_start[n] as usize, 0);
         for (i, v) in self.vehicles.iter().enumerate() {
@@ -458,15 +479,19 @@ impl Simulator {
         self.rebuild_buckets();
         let pending = std::mem::take(&mut self.pending);
         let mut still = Vec::with_capacity(pending.len());
-        for r in pending {
+        for (r, tried) in pending {
             let request = self.requests[r];
             let budget = request.issue_s + self.params.max_wait_s - now;
-            if let Some((vi, _)) = (budget >= 0.0).then(|| self.nearest_available(request.origin, budget)).flatten() {
+            // Unchanged vehicles and a smaller budget: the last failure stands.
+            let found = (budget >= 0.0 && tried != self.availability_version)
+                .then(|| self.nearest_available(request.origin, budget))
+                .flatten();
+            if let Some((vi, _)) = found {
                 self.assign(vi, r, now);
             } else if now + self.params.step_s > request.issue_s + self.params.pool_s + 1e-9 {
                 self.cancel(r, now);
             } else {
-                still.push(r);
+                still.push((r, self.availability_version));
             }
         }
         self.pending = still;
