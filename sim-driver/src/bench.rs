@@ -102,7 +102,9 @@ async fn measure(city: Arc<City>, case: &Case, seed: u64) -> anyhow::Result<Figu
         let (fleet_session, node_session): (Session, Session) = if case.bus == Bus::StandInTcp {
             // The fleet listens on a free loopback port; the stand-in connects.
             let endpoint = format!("tcp/127.0.0.1:{}", amod_bus::free_local_port()?);
-            let listener = amod_bus::loopback_args(Some(endpoint.clone()), None).open().await?;
+            let listener = amod_bus::loopback_args(Some(endpoint.clone()), None)
+                .open()
+                .await?;
             let connector = amod_bus::loopback_args(None, Some(endpoint)).open().await?;
             (listener, connector)
         } else {
@@ -111,7 +113,13 @@ async fn measure(city: Arc<City>, case: &Case, seed: u64) -> anyhow::Result<Figu
         };
         if matches!(case.bus, Bus::StandInSameSession | Bus::StandInTcp) {
             let regions: Vec<u32> = (0..city.partition.count() as u32).collect();
-            tokio::spawn(stand_in::run(node_session.clone(), config.fleet.clone(), regions.clone(), Behaviour::Empty, shutdown.clone()));
+            tokio::spawn(stand_in::run(
+                node_session.clone(),
+                config.fleet.clone(),
+                regions.clone(),
+                Behaviour::Empty,
+                shutdown.clone(),
+            ));
             config.expected_regions = regions;
             config.control_from_s = 0.0;
         }
@@ -141,31 +149,95 @@ async fn measure(city: Arc<City>, case: &Case, seed: u64) -> anyhow::Result<Figu
 pub async fn run(args: &BenchArgs) -> anyhow::Result<()> {
     let base = Scenario::read(&args.scenario)?;
     let mut cases = vec![
-        Case { name: "none, core only", vehicles_factor: 1, demand_factor: 1.0, window_h: None, bus: Bus::None },
-        Case { name: "none, fleet node over zenoh", vehicles_factor: 1, demand_factor: 1.0, window_h: None, bus: Bus::Fleet },
-        Case { name: "stand-in answering every tick, same session", vehicles_factor: 1, demand_factor: 1.0, window_h: None, bus: Bus::StandInSameSession },
-        Case { name: "stand-in answering every tick, loopback tcp", vehicles_factor: 1, demand_factor: 1.0, window_h: None, bus: Bus::StandInTcp },
+        Case {
+            name: "none, core only",
+            vehicles_factor: 1,
+            demand_factor: 1.0,
+            window_h: None,
+            bus: Bus::None,
+        },
+        Case {
+            name: "none, fleet node over zenoh",
+            vehicles_factor: 1,
+            demand_factor: 1.0,
+            window_h: None,
+            bus: Bus::Fleet,
+        },
+        Case {
+            name: "stand-in answering every tick, same session",
+            vehicles_factor: 1,
+            demand_factor: 1.0,
+            window_h: None,
+            bus: Bus::StandInSameSession,
+        },
+        Case {
+            name: "stand-in answering every tick, loopback tcp",
+            vehicles_factor: 1,
+            demand_factor: 1.0,
+            window_h: None,
+            bus: Bus::StandInTcp,
+        },
     ];
     if !args.quick {
         cases.extend([
-            Case { name: "3000 vehicles, 10x demand, core only", vehicles_factor: 10, demand_factor: 10.0, window_h: None, bus: Bus::None },
-            Case { name: "3000 vehicles, 10x demand, fleet node over zenoh", vehicles_factor: 10, demand_factor: 10.0, window_h: None, bus: Bus::Fleet },
-            Case { name: "500 simulated hours, fleet node over zenoh", vehicles_factor: 1, demand_factor: 1.0, window_h: Some(500.0), bus: Bus::Fleet },
+            Case {
+                name: "3000 vehicles, 10x demand, core only",
+                vehicles_factor: 10,
+                demand_factor: 10.0,
+                window_h: None,
+                bus: Bus::None,
+            },
+            Case {
+                name: "3000 vehicles, 10x demand, fleet node over zenoh",
+                vehicles_factor: 10,
+                demand_factor: 10.0,
+                window_h: None,
+                bus: Bus::Fleet,
+            },
+            Case {
+                name: "500 simulated hours, fleet node over zenoh",
+                vehicles_factor: 1,
+                demand_factor: 1.0,
+                window_h: Some(500.0),
+                bus: Bus::Fleet,
+            },
         ]);
     }
     if !args.json {
-        println!("{:<50} {:>8} {:>8} {:>9} {:>8} {:>9} {:>9} {:>7} {:>10}", "case", "vehicles", "requests", "sim h", "wall s", "warm-up s", "window s", "ticks", "bus µs/tick");
+        println!(
+            "{:<50} {:>8} {:>8} {:>9} {:>8} {:>9} {:>9} {:>7} {:>10}",
+            "case",
+            "vehicles",
+            "requests",
+            "sim h",
+            "wall s",
+            "warm-up s",
+            "window s",
+            "ticks",
+            "bus µs/tick"
+        );
     }
     for case in &cases {
         let scenario = scaled(&base, case);
-        let city = Arc::new(City::load(&scenario, args.data_dir.as_deref()).with_context(|| format!("cannot load {}", args.scenario.display()))?);
+        let city = Arc::new(
+            City::load(&scenario, args.data_dir.as_deref())
+                .with_context(|| format!("cannot load {}", args.scenario.display()))?,
+        );
         let f = measure(city, case, args.seed).await?;
         if args.json {
             println!("{}", serde_json::to_string(&f)?);
         } else {
             println!(
                 "{:<50} {:>8} {:>8} {:>9.1} {:>8.3} {:>9.3} {:>9.3} {:>7} {:>10.1}",
-                f.case, f.vehicles, f.requests, f.simulated_h, f.wall_s, f.warmup_wall_s, f.window_wall_s, f.ticks, f.bus_per_tick_us
+                f.case,
+                f.vehicles,
+                f.requests,
+                f.simulated_h,
+                f.wall_s,
+                f.warmup_wall_s,
+                f.window_wall_s,
+                f.ticks,
+                f.bus_per_tick_us
             );
         }
     }

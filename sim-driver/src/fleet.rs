@@ -80,7 +80,9 @@ pub enum FleetError {
         key: String,
     },
     /// Expected nodes never declared their liveliness token.
-    #[error("region nodes {missing:?} are not running: no liveliness token on {pattern} after {timeout:?}")]
+    #[error(
+        "region nodes {missing:?} are not running: no liveliness token on {pattern} after {timeout:?}"
+    )]
     NotRunning {
         /// The regions missing.
         missing: Vec<u32>,
@@ -145,6 +147,11 @@ fn millis(seconds: f64) -> u64 {
     (seconds * 1000.0).round().max(0.0) as u64
 }
 
+/// One command: vehicle index, node index, reason (`None`: stop).
+type Command = (usize, u32, Option<TargetReason>);
+/// The commands of one batch.
+type Commands = Vec<Command>;
+
 /// The snapshots of every region at this instant.
 pub fn snapshots(sim: &Simulator, tick_seq: u64) -> Vec<v1::RegionVehicles> {
     let city = sim.city();
@@ -177,11 +184,7 @@ pub fn snapshots(sim: &Simulator, tick_seq: u64) -> Vec<v1::RegionVehicles> {
 
 /// Checks the city-level facts of a batch (its region, its vehicles, its
 /// nodes) and turns it into dense commands.
-fn city_check(
-    sim: &Simulator,
-    region: u32,
-    batch: &TargetBatch,
-) -> Result<Vec<(usize, u32, Option<TargetReason>)>, &'static str> {
+fn city_check(sim: &Simulator, region: u32, batch: &TargetBatch) -> Result<Commands, &'static str> {
     if batch.region != region {
         return Err("region differs from its key");
     }
@@ -230,7 +233,8 @@ impl Bus {
             clock: Publisher::new(session, keys.clock()).await?,
             requests: Publisher::new(session, keys.requests()).await?,
             regions: region_publishers,
-            targets: Subscription::new(session, &keys.all_region_targets(), rejections.clone()).await?,
+            targets: Subscription::new(session, &keys.all_region_targets(), rejections.clone())
+                .await?,
             rejections,
             keys,
         })
@@ -267,7 +271,12 @@ impl Bus {
 }
 
 /// Waits until every expected region node has declared its liveliness token.
-async fn wait_for_nodes(session: &Session, keys: &Keys, config: &FleetConfig, shutdown: &mut Shutdown) -> Result<(), FleetError> {
+async fn wait_for_nodes(
+    session: &Session,
+    keys: &Keys,
+    config: &FleetConfig,
+    shutdown: &mut Shutdown,
+) -> Result<(), FleetError> {
     if config.expected_regions.is_empty() {
         return Ok(());
     }
@@ -325,7 +334,9 @@ pub async fn run(
     let mut seq = 0u64;
     while sim.time_s() < config.end_s - 1e-9 {
         if shutdown.is_triggered() {
-            return Err(FleetError::Interrupted { sim_time_s: sim.time_s() });
+            return Err(FleetError::Interrupted {
+                sim_time_s: sim.time_s(),
+            });
         }
         if !warmup_done && sim.time_s() >= sim.params().window.0 {
             stats.warmup = started.elapsed();
@@ -333,7 +344,7 @@ pub async fn run(
         }
         seq += 1;
         let k = seq - 1;
-        let upper_due = k > 0 && k % ticks_per_upper == 0;
+        let upper_due = k > 0 && k.is_multiple_of(ticks_per_upper);
         let tick = v1::Tick {
             seq,
             sim_time_ms: millis(sim.time_s()),
@@ -347,8 +358,19 @@ pub async fn run(
         bus.publish_tick(sim, &tick).await?;
         let controlled = sim.time_s() >= config.control_from_s - 1e-9;
         match config.mode {
-            ClockMode::Lockstep { answer_timeout } if controlled && !config.expected_regions.is_empty() => {
-                let answers = collect_answers(&mut bus, sim, config, &tick, answer_timeout, &mut shutdown, &mut stats).await?;
+            ClockMode::Lockstep { answer_timeout }
+                if controlled && !config.expected_regions.is_empty() =>
+            {
+                let answers = collect_answers(
+                    &mut bus,
+                    sim,
+                    config,
+                    &tick,
+                    answer_timeout,
+                    &mut shutdown,
+                    &mut stats,
+                )
+                .await?;
                 for commands in answers.values() {
                     apply(sim, commands, &mut stats);
                 }
@@ -361,7 +383,11 @@ pub async fn run(
                         continue;
                     };
                     let batch = received.message;
-                    if !controlled || last_applied.get(&region).is_some_and(|&s| batch.tick_seq <= s) {
+                    if !controlled
+                        || last_applied
+                            .get(&region)
+                            .is_some_and(|&s| batch.tick_seq <= s)
+                    {
                         stats.stale_messages += 1;
                         continue;
                     }
@@ -370,7 +396,9 @@ pub async fn run(
                             last_applied.insert(region, batch.tick_seq);
                             apply(sim, &commands, &mut stats);
                         }
-                        Err(reason) => bus.rejections.count(format!("region/{region}/targets: {reason}")),
+                        Err(reason) => bus
+                            .rejections
+                            .count(format!("region/{region}/targets: {reason}")),
                     }
                 }
             }
@@ -398,7 +426,11 @@ pub async fn run(
     Ok(stats)
 }
 
-fn apply(sim: &mut Simulator, commands: &[(usize, u32, Option<TargetReason>)], stats: &mut FleetStats) {
+fn apply(
+    sim: &mut Simulator,
+    commands: &[(usize, u32, Option<TargetReason>)],
+    stats: &mut FleetStats,
+) {
     for &(vehicle, node, reason) in commands {
         match sim.apply_target(vehicle, node, reason) {
             Ok(()) => stats.targets_applied += 1,
@@ -412,8 +444,6 @@ fn drain_stale(bus: &mut Bus, stats: &mut FleetStats) {
         stats.stale_messages += 1;
     }
 }
-
-type Commands = Vec<(usize, u32, Option<TargetReason>)>;
 
 /// Waits for the answer of every expected region to `tick`; returns the
 /// commands by region (applied in region order by the caller).
@@ -454,7 +484,10 @@ async fn collect_answers(
             continue;
         };
         let batch = received.message;
-        if batch.tick_seq != tick.seq || !config.expected_regions.contains(&region) || answers.contains_key(&region) {
+        if batch.tick_seq != tick.seq
+            || !config.expected_regions.contains(&region)
+            || answers.contains_key(&region)
+        {
             stats.stale_messages += 1;
             continue;
         }
@@ -462,7 +495,9 @@ async fn collect_answers(
             Ok(commands) => {
                 answers.insert(region, commands);
             }
-            Err(reason) => bus.rejections.count(format!("region/{region}/targets: {reason}")),
+            Err(reason) => bus
+                .rejections
+                .count(format!("region/{region}/targets: {reason}")),
         }
     }
     Ok(answers)

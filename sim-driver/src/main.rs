@@ -131,7 +131,11 @@ fn progress_printer(label: String) -> impl FnMut(f64, f64) {
         let percent = (100.0 * now / end.max(1.0)) as i64;
         if percent != last {
             last = percent;
-            eprint!("\r{label}: {:6.2} h of {:.2} h simulated ({percent:3}%)", now / 3600.0, end / 3600.0);
+            eprint!(
+                "\r{label}: {:6.2} h of {:.2} h simulated ({percent:3}%)",
+                now / 3600.0,
+                end / 3600.0
+            );
             if now >= end {
                 eprintln!();
             }
@@ -141,7 +145,10 @@ fn progress_printer(label: String) -> impl FnMut(f64, f64) {
 
 async fn run(args: &RunArgs) -> anyhow::Result<()> {
     if !(args.speed.is_finite() && args.speed > 0.0) {
-        anyhow::bail!("--speed must be a positive number of simulated seconds per second (got {})", args.speed);
+        anyhow::bail!(
+            "--speed must be a positive number of simulated seconds per second (got {})",
+            args.speed
+        );
     }
     if !(args.answer_timeout.is_finite() && args.answer_timeout > 0.0) {
         anyhow::bail!("--answer-timeout must be a positive number of seconds");
@@ -175,13 +182,16 @@ async fn run(args: &RunArgs) -> anyhow::Result<()> {
     amod_bus::trigger_on_signals(trigger.clone());
     // The embedded nodes of the policy would start here, on this session;
     // `none` needs none.
-    let mut progress = progress_printer(format!("{} seed {}", settings.policy.name(), settings.seed));
-    let result = sim_driver::run::run(&session, city.clone(), &settings, shutdown, &mut progress).await;
+    let mut progress =
+        progress_printer(format!("{} seed {}", settings.policy.name(), settings.seed));
+    let result =
+        sim_driver::run::run(&session, city.clone(), &settings, shutdown, &mut progress).await;
     trigger.trigger();
     let _ = session.close().await;
     let (report, sim) = result?;
     if let Some(dir) = &args.out {
-        sim_driver::run::write_series(dir, &sim).with_context(|| format!("cannot write the time series into {}", dir.display()))?;
+        sim_driver::run::write_series(dir, &sim)
+            .with_context(|| format!("cannot write the time series into {}", dir.display()))?;
     }
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
@@ -219,7 +229,10 @@ fn main() -> ExitCode {
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
         )
         .init();
-    let runtime = match tokio::runtime::Builder::new_multi_thread().enable_all().build() {
+    let runtime = match tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+    {
         Ok(runtime) => runtime,
         Err(e) => {
             eprintln!("error: cannot start the async runtime: {e}");
@@ -241,7 +254,11 @@ fn main() -> ExitCode {
             let interrupted = error
                 .downcast_ref::<RunError>()
                 .is_some_and(|e| matches!(e, RunError::Fleet(FleetError::Interrupted { .. })));
-            if interrupted { ExitCode::from(130) } else { ExitCode::FAILURE }
+            if interrupted {
+                ExitCode::from(130)
+            } else {
+                ExitCode::FAILURE
+            }
         }
     }
 }

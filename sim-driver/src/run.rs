@@ -208,7 +208,13 @@ pub async fn run(
 }
 
 /// Assembles the report of a finished run.
-pub fn report(city: &City, settings: &RunSettings, sim: &Simulator, stats: &FleetStats, offered_load: f64) -> RunReport {
+pub fn report(
+    city: &City,
+    settings: &RunSettings,
+    sim: &Simulator,
+    stats: &FleetStats,
+    offered_load: f64,
+) -> RunReport {
     let summary = sim.metrics().summary();
     let ms = |d: Duration| d.as_secs_f64() * 1000.0;
     RunReport {
@@ -241,8 +247,15 @@ pub fn report(city: &City, settings: &RunSettings, sim: &Simulator, stats: &Flee
         warmup_wall_ms: ms(stats.warmup),
         bus_ms: ms(stats.bus),
         simulate_ms: ms(stats.simulate),
-        bus_per_tick_us: if stats.ticks > 0 { stats.bus.as_secs_f64() * 1e6 / stats.ticks as f64 } else { 0.0 },
-        load_ms: city.timings.load_ms + city.timings.apsp_ms + city.timings.regions_ms + city.timings.demand_ms,
+        bus_per_tick_us: if stats.ticks > 0 {
+            stats.bus.as_secs_f64() * 1e6 / stats.ticks as f64
+        } else {
+            0.0
+        },
+        load_ms: city.timings.load_ms
+            + city.timings.apsp_ms
+            + city.timings.regions_ms
+            + city.timings.demand_ms,
     }
 }
 
@@ -270,7 +283,11 @@ pub fn write_series(dir: &Path, sim: &Simulator) -> std::io::Result<()> {
             let _ = write!(empty, ",{e}");
         }
         let _ = writeln!(empty, ",{}", s.empty_by_region.iter().sum::<u32>());
-        let _ = writeln!(states, "{minute},{in_window},{},{},{},{}", s.idle, s.relocating, s.to_pickup, s.occupied);
+        let _ = writeln!(
+            states,
+            "{minute},{in_window},{},{},{},{}",
+            s.idle, s.relocating, s.to_pickup, s.occupied
+        );
     }
     std::fs::write(dir.join("empty_by_region.csv"), empty)?;
     std::fs::write(dir.join("states.csv"), states)

@@ -22,19 +22,36 @@ pub enum Behaviour {
 }
 
 /// Runs a stand-in node for `regions` of fleet `fleet` until `shutdown`.
-pub async fn run(session: Session, fleet: String, regions: Vec<u32>, behaviour: Behaviour, mut shutdown: Shutdown) -> Result<(), BusError> {
+pub async fn run(
+    session: Session,
+    fleet: String,
+    regions: Vec<u32>,
+    behaviour: Behaviour,
+    mut shutdown: Shutdown,
+) -> Result<(), BusError> {
     let keys = Keys::new(&fleet).map_err(|e| BusError::Config(e.to_string()))?;
     let rejections = Rejections::default();
-    let mut clock: Subscription<Tick> = Subscription::new(&session, &keys.clock(), rejections.clone()).await?;
+    let mut clock: Subscription<Tick> =
+        Subscription::new(&session, &keys.clock(), rejections.clone()).await?;
     let mut snapshots_by_region = Vec::new();
     let mut publishers = BTreeMap::new();
     for &r in &regions {
-        snapshots_by_region.push((r, Subscription::<RegionVehicles>::new(&session, &keys.region_vehicles(r), rejections.clone()).await?));
+        snapshots_by_region.push((
+            r,
+            Subscription::<RegionVehicles>::new(
+                &session,
+                &keys.region_vehicles(r),
+                rejections.clone(),
+            )
+            .await?,
+        ));
         publishers.insert(r, Publisher::new(&session, keys.region_targets(r)).await?);
     }
     let mut tokens = Vec::new();
     for &r in &regions {
-        tokens.push(amod_bus::declare_alive(&session, keys.alive(Role::Coverage, &r.to_string())).await?);
+        tokens.push(
+            amod_bus::declare_alive(&session, keys.alive(Role::Coverage, &r.to_string())).await?,
+        );
     }
     // Latest snapshot per region; ticks waiting for their snapshots.
     let mut latest: BTreeMap<u32, RegionVehicles> = BTreeMap::new();
@@ -61,7 +78,9 @@ pub async fn run(session: Session, fleet: String, regions: Vec<u32>, behaviour: 
         for seq in std::mem::take(&mut waiting) {
             for (&r, publisher) in &publishers {
                 let targets = match (behaviour, latest.get(&r)) {
-                    (Behaviour::Gather, Some(snapshot)) if snapshot.tick_seq == seq => gather(snapshot),
+                    (Behaviour::Gather, Some(snapshot)) if snapshot.tick_seq == seq => {
+                        gather(snapshot)
+                    }
                     _ => Vec::new(),
                 };
                 publisher

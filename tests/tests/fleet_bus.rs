@@ -35,7 +35,9 @@ async fn linked_sessions() -> (Session, Session) {
         Err(e) => panic!("no free port: {e}"),
     };
     let endpoint = format!("tcp/127.0.0.1:{port}");
-    let fleet = amod_bus::loopback_args(Some(endpoint.clone()), None).open().await;
+    let fleet = amod_bus::loopback_args(Some(endpoint.clone()), None)
+        .open()
+        .await;
     let node = amod_bus::loopback_args(None, Some(endpoint)).open().await;
     match (fleet, node) {
         (Ok(f), Ok(n)) => (f, n),
@@ -48,7 +50,9 @@ fn settings(fleet: &str, timeout: Duration) -> RunSettings {
         policy: Policy::None,
         seed: 3,
         vehicles: 300,
-        mode: ClockMode::Lockstep { answer_timeout: timeout },
+        mode: ClockMode::Lockstep {
+            answer_timeout: timeout,
+        },
         fleet: fleet.to_owned(),
         startup_timeout: Duration::from_secs(10),
     }
@@ -67,7 +71,13 @@ async fn run_with_stand_in(
     let (fleet_session, node_session) = linked_sessions().await;
     let (trigger, shutdown) = Shutdown::new();
     let regions: Vec<u32> = (0..city.partition.count() as u32).collect();
-    let node = tokio::spawn(stand_in::run(node_session.clone(), fleet_name.to_owned(), regions.clone(), behaviour, shutdown.clone()));
+    let node = tokio::spawn(stand_in::run(
+        node_session.clone(),
+        fleet_name.to_owned(),
+        regions.clone(),
+        behaviour,
+        shutdown.clone(),
+    ));
     if rogue {
         let keys = match amod_proto::Keys::new(fleet_name) {
             Ok(k) => k,
@@ -76,7 +86,9 @@ async fn run_with_stand_in(
         let session = node_session.clone();
         let mut stop = shutdown.clone();
         tokio::spawn(async move {
-            let Ok(clock) = session.declare_subscriber(keys.clock()).await else { return };
+            let Ok(clock) = session.declare_subscriber(keys.clock()).await else {
+                return;
+            };
             loop {
                 tokio::select! {
                     tick = clock.recv_async() => if tick.is_err() { return },
@@ -103,7 +115,14 @@ async fn run_with_stand_in(
 async fn lockstep_run_with_a_stand_in_over_tcp_is_reproducible() {
     let city = short_city();
     let fleet = format!("test-lockstep-{}", std::process::id());
-    let (first, sim_a) = run_with_stand_in(&city, &format!("{fleet}-a"), Behaviour::Gather, Duration::from_secs(10), false).await;
+    let (first, sim_a) = run_with_stand_in(
+        &city,
+        &format!("{fleet}-a"),
+        Behaviour::Gather,
+        Duration::from_secs(10),
+        false,
+    )
+    .await;
     let stats = match first {
         Ok(s) => s,
         Err(e) => panic!("{e}"),
@@ -113,20 +132,43 @@ async fn lockstep_run_with_a_stand_in_over_tcp_is_reproducible() {
     assert!(stats.targets_applied > 0);
     assert_eq!(stats.rejected.values().sum::<u64>(), 0);
     let a = sim_a.metrics().clone();
-    assert!(a.coverage_m > 0.0, "the stand-in's coverage targets moved vehicles");
+    assert!(
+        a.coverage_m > 0.0,
+        "the stand-in's coverage targets moved vehicles"
+    );
     assert!(a.requests > 0 && a.answered > 0);
-    let (second, sim_b) = run_with_stand_in(&city, &format!("{fleet}-b"), Behaviour::Gather, Duration::from_secs(10), false).await;
+    let (second, sim_b) = run_with_stand_in(
+        &city,
+        &format!("{fleet}-b"),
+        Behaviour::Gather,
+        Duration::from_secs(10),
+        false,
+    )
+    .await;
     assert!(second.is_ok());
-    assert_eq!(&a, sim_b.metrics(), "same scenario, policy and seed must give the same metrics");
+    assert_eq!(
+        &a,
+        sim_b.metrics(),
+        "same scenario, policy and seed must give the same metrics"
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn silent_node_stops_the_run_with_an_error_naming_it() {
     let city = short_city();
     let fleet = format!("test-silent-{}", std::process::id());
-    let (result, _) = run_with_stand_in(&city, &fleet, Behaviour::Silent, Duration::from_millis(500), false).await;
+    let (result, _) = run_with_stand_in(
+        &city,
+        &fleet,
+        Behaviour::Silent,
+        Duration::from_millis(500),
+        false,
+    )
+    .await;
     match result {
-        Err(FleetError::Silent { region, tick, key, .. }) => {
+        Err(FleetError::Silent {
+            region, tick, key, ..
+        }) => {
             assert_eq!((region, tick), (0, 1));
             assert_eq!(key, format!("amod/{fleet}/region/0/targets"));
         }
@@ -140,21 +182,36 @@ async fn silent_node_stops_the_run_with_an_error_naming_it() {
         key: "k".into(),
     }
     .to_string();
-    assert!(message.contains("region node 0 did not answer tick 1"), "{message}");
+    assert!(
+        message.contains("region node 0 did not answer tick 1"),
+        "{message}"
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn invalid_messages_are_dropped_counted_and_never_applied() {
     let city = short_city();
     let fleet = format!("test-rogue-{}", std::process::id());
-    let (result, sim) = run_with_stand_in(&city, &fleet, Behaviour::Empty, Duration::from_secs(10), true).await;
+    let (result, sim) = run_with_stand_in(
+        &city,
+        &fleet,
+        Behaviour::Empty,
+        Duration::from_secs(10),
+        true,
+    )
+    .await;
     let stats = match result {
         Ok(s) => s,
         Err(e) => panic!("{e}"),
     };
     let rejected: u64 = stats.rejected.values().sum();
     // Two bad payloads per tick, each refused (a few may race the end of the run).
-    assert!(rejected >= stats.ticks, "{rejected} rejected over {} ticks: {:?}", stats.ticks, stats.rejected);
+    assert!(
+        rejected >= stats.ticks,
+        "{rejected} rejected over {} ticks: {:?}",
+        stats.ticks,
+        stats.rejected
+    );
     assert!(stats.rejected.keys().any(|k| k.contains("does not decode")));
     assert!(stats.rejected.keys().any(|k| k.contains("missing field")));
     // The stand-in sends no targets: nothing was applied, nobody relocated.

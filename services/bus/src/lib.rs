@@ -104,7 +104,9 @@ fn json_list(items: &[String]) -> String {
 
 /// Opens a session.
 pub async fn open(config: zenoh::Config) -> Result<Session, BusError> {
-    zenoh::open(config).await.map_err(zenoh_error("opening the session"))
+    zenoh::open(config)
+        .await
+        .map_err(zenoh_error("opening the session"))
 }
 
 /// Configuration of a peer for loopback tests: listens on `listen` (if any)
@@ -119,7 +121,9 @@ pub fn loopback_args(listen: Option<String>, connect: Option<String>) -> ZenohAr
 
 /// A free TCP port on 127.0.0.1 (bound and released; fine for tests).
 pub fn free_local_port() -> std::io::Result<u16> {
-    Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port())
 }
 
 // ---------------------------------------------------------------------------
@@ -211,7 +215,11 @@ pub struct Subscription<M> {
 
 impl<M: Message + Default + Validate + Send + 'static> Subscription<M> {
     /// Subscribes to `key` (may contain wildcards).
-    pub async fn new(session: &Session, key: &str, rejections: Rejections) -> Result<Self, BusError> {
+    pub async fn new(
+        session: &Session,
+        key: &str,
+        rejections: Rejections,
+    ) -> Result<Self, BusError> {
         let (sender, receiver) = mpsc::unbounded_channel();
         let subscriber = session
             .declare_subscriber(key)
@@ -272,7 +280,10 @@ pub fn short_reason(error: &ValidationError) -> &'static str {
 // Liveliness
 
 /// Declares the liveliness token `key`; it lives as long as the returned value.
-pub async fn declare_alive(session: &Session, key: String) -> Result<zenoh::liveliness::LivelinessToken, BusError> {
+pub async fn declare_alive(
+    session: &Session,
+    key: String,
+) -> Result<zenoh::liveliness::LivelinessToken, BusError> {
     session
         .liveliness()
         .declare_token(key.clone())
@@ -353,7 +364,10 @@ pub fn trigger_on_signals(trigger: ShutdownTrigger) {
 #[cfg(unix)]
 async fn wait_for_signal() {
     use tokio::signal::unix::{SignalKind, signal};
-    match (signal(SignalKind::interrupt()), signal(SignalKind::terminate())) {
+    match (
+        signal(SignalKind::interrupt()),
+        signal(SignalKind::terminate()),
+    ) {
         (Ok(mut int), Ok(mut term)) => {
             tokio::select! {
                 _ = int.recv() => {}
@@ -382,10 +396,23 @@ mod tests {
         assert_eq!(get("mode"), "\"peer\"");
         assert_eq!(get("scouting/multicast/enabled"), "false");
         assert_eq!(get("listen/endpoints"), "[]");
-        let args = loopback_args(Some("tcp/127.0.0.1:7000".into()), Some("tcp/127.0.0.1:7001".into()));
+        let args = loopback_args(
+            Some("tcp/127.0.0.1:7000".into()),
+            Some("tcp/127.0.0.1:7001".into()),
+        );
         let config = args.to_config()?;
-        assert!(config.get_json("listen/endpoints").unwrap_or_default().contains("7000"));
-        assert!(config.get_json("connect/endpoints").unwrap_or_default().contains("7001"));
+        assert!(
+            config
+                .get_json("listen/endpoints")
+                .unwrap_or_default()
+                .contains("7000")
+        );
+        assert!(
+            config
+                .get_json("connect/endpoints")
+                .unwrap_or_default()
+                .contains("7001")
+        );
         Ok(())
     }
 

@@ -74,8 +74,12 @@ impl Metrics {
     pub fn spend(&mut self, status: Status, seconds: f64, metres: f64) {
         let (time, distance) = match status {
             Status::Idle => (&mut self.idle_s, None),
-            Status::Relocating(TargetReason::Transfer) => (&mut self.transfer_s, Some(&mut self.transfer_m)),
-            Status::Relocating(TargetReason::Coverage) => (&mut self.coverage_s, Some(&mut self.coverage_m)),
+            Status::Relocating(TargetReason::Transfer) => {
+                (&mut self.transfer_s, Some(&mut self.transfer_m))
+            }
+            Status::Relocating(TargetReason::Coverage) => {
+                (&mut self.coverage_s, Some(&mut self.coverage_m))
+            }
             Status::Relocating(TargetReason::Lp) => (&mut self.lp_s, Some(&mut self.lp_m)),
             Status::ToPickup => (&mut self.to_pickup_s, Some(&mut self.to_pickup_m)),
             Status::Occupied => (&mut self.occupied_s, Some(&mut self.occupied_m)),

@@ -265,7 +265,9 @@ impl Simulator {
         }
         let now = t0 + dt;
         self.time_s = now;
-        while self.next_request < self.requests.len() && self.requests[self.next_request].issue_s < now {
+        while self.next_request < self.requests.len()
+            && self.requests[self.next_request].issue_s < now
+        {
             let index = self.next_request;
             self.next_request += 1;
             let request = self.requests[index];
@@ -369,7 +371,8 @@ impl Simulator {
             }
         }
         if budget > 0.0 && weight > 0.0 {
-            self.metrics.spend(self.vehicles[i].status, budget * weight, 0.0);
+            self.metrics
+                .spend(self.vehicles[i].status, budget * weight, 0.0);
         }
     }
 
@@ -440,7 +443,8 @@ impl Simulator {
         self.bucket_fill.copy_from_slice(&self.bucket_start);
         let fill = &mut self.bucket_fill;
         self.bucket_vehicles.clear();
-        self.bucket_vehicles.resize(self.bucket_start[n] as usize, 0);
+        self.bucket_vehicles
+            .resize(self.bucket_start[n] as usize, 0);
         for (i, v) in self.vehicles.iter().enumerate() {
             if v.status.is_available() {
                 let slot = &mut fill[v.next as usize];
@@ -459,7 +463,8 @@ impl Simulator {
             if time > budget_s || best.is_some_and(|(eta, _)| time > eta) {
                 break;
             }
-            let bucket = self.bucket_start[node as usize] as usize..self.bucket_start[node as usize + 1] as usize;
+            let bucket = self.bucket_start[node as usize] as usize
+                ..self.bucket_start[node as usize + 1] as usize;
             for &vi in &self.bucket_vehicles[bucket] {
                 let v = &self.vehicles[vi as usize];
                 if !v.status.is_available() {
@@ -534,7 +539,12 @@ impl Simulator {
     /// Commands vehicle `vehicle` to drive to `node` for `reason`, or, with
     /// `None`, to stop (at the end of the edge it is on). Only empty vehicles
     /// take commands; one already at `node` simply becomes idle there.
-    pub fn apply_target(&mut self, vehicle: usize, node: u32, reason: Option<TargetReason>) -> Result<(), TargetError> {
+    pub fn apply_target(
+        &mut self,
+        vehicle: usize,
+        node: u32,
+        reason: Option<TargetReason>,
+    ) -> Result<(), TargetError> {
         if vehicle >= self.vehicles.len() {
             return Err(TargetError::UnknownVehicle(vehicle));
         }
@@ -559,7 +569,9 @@ impl Simulator {
                 v.destination = NO_NODE;
             }
             Some(reason) => {
-                if reason == TargetReason::Transfer && v.status != Status::Relocating(TargetReason::Transfer) {
+                if reason == TargetReason::Transfer
+                    && v.status != Status::Relocating(TargetReason::Transfer)
+                {
                     self.transfer_from[vehicle] = region;
                 }
                 v.status = Status::Relocating(reason);

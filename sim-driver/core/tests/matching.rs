@@ -35,10 +35,11 @@ fn line_city(edge_times_s: &[f64]) -> Arc<City> {
         }
     }
     let raw = RawGraph { nodes, edges };
-    let (network, cleaning): (Network, CleaningStats) = match Network::from_raw(&raw, &SpeedModel::uniform(36.0)) {
-        Ok(n) => n,
-        Err(e) => panic!("{e}"),
-    };
+    let (network, cleaning): (Network, CleaningStats) =
+        match Network::from_raw(&raw, &SpeedModel::uniform(36.0)) {
+            Ok(n) => n,
+            Err(e) => panic!("{e}"),
+        };
     let mut scenario = Scenario::default();
     scenario.regions.count = 1;
     scenario.regions.phi_o = vec![1.0];
@@ -76,7 +77,11 @@ fn request_just_inside_t_w_is_answered() {
     let mut sim = Simulator::new(city, params(), vec![request(1, 0.0, 2, 3)], &[0]);
     sim.advance_to(1.0);
     let events = sim.drain_events();
-    assert!(events.iter().any(|e| e.kind == RequestEventKind::Matched && e.vehicle == Some(0)));
+    assert!(
+        events
+            .iter()
+            .any(|e| e.kind == RequestEventKind::Matched && e.vehicle == Some(0))
+    );
     sim.advance_to(400.0);
     let (matched, picked_up, cancelled) = sim.request_outcome(0);
     assert_eq!(matched, Some(1.0));
@@ -115,7 +120,11 @@ fn pool_expires_at_t_m_but_not_before() {
         if answered {
             // Free at 1 + busy_edge_s: matched at the end of that step
             // (at 60 s, 59.5 s in the pool is allowed; at 61 s, 60.5 s is not).
-            assert_eq!(matched, Some((1.0 + busy_edge_s as f64).ceil()), "busy {busy_edge_s}");
+            assert_eq!(
+                matched,
+                Some((1.0 + busy_edge_s).ceil()),
+                "busy {busy_edge_s}"
+            );
             assert!(cancelled.is_none());
         } else {
             // Free at 61 s, but the pool let it go at 60 s (its last chance
@@ -135,7 +144,10 @@ fn relocating_vehicle_takes_a_request_and_drops_its_relocation() {
         panic!("{e}");
     }
     sim.advance_to(5.0);
-    assert_eq!(sim.vehicles()[0].status, Status::Relocating(TargetReason::Coverage));
+    assert_eq!(
+        sim.vehicles()[0].status,
+        Status::Relocating(TargetReason::Coverage)
+    );
     // At 15 s it is 15 s along its way to node 2 (beyond node 1) and is matched:
     // it continues to node 2 (5 s), then to node 4 (20 s): pickup at 40 s.
     sim.advance_to(15.0);
@@ -171,13 +183,22 @@ fn busy_vehicles_refuse_commands() {
     let city = line_city(&[10.0, 10.0]);
     let mut sim = Simulator::new(city, params(), vec![request(1, 0.0, 1, 2)], &[0]);
     sim.advance_to(2.0);
-    assert!(sim.apply_target(0, 0, Some(TargetReason::Coverage)).is_err());
-    assert!(sim.apply_target(5, 0, Some(TargetReason::Coverage)).is_err());
+    assert!(
+        sim.apply_target(0, 0, Some(TargetReason::Coverage))
+            .is_err()
+    );
+    assert!(
+        sim.apply_target(5, 0, Some(TargetReason::Coverage))
+            .is_err()
+    );
 }
 
 #[test]
 fn same_seed_gives_identical_runs() {
-    let scenario = match Scenario::read(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenarios/builtin.toml"))) {
+    let scenario = match Scenario::read(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../scenarios/builtin.toml"
+    ))) {
         Ok(s) => s,
         Err(e) => panic!("{e}"),
     };
