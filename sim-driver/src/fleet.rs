@@ -375,7 +375,8 @@ pub async fn run(
                     apply(sim, commands, &mut stats);
                 }
             }
-            ClockMode::Lockstep { .. } => drain_stale(&mut bus, &mut stats),
+            // Before control starts, answers are expected and ignored.
+            ClockMode::Lockstep { .. } => while bus.targets.try_recv().is_some() {},
             ClockMode::Live { .. } => {
                 while let Some(received) = bus.targets.try_recv() {
                     let Some(region) = bus.keys.region_of(&received.key) else {
@@ -436,12 +437,6 @@ fn apply(
             Ok(()) => stats.targets_applied += 1,
             Err(_) => stats.stale_targets += 1,
         }
-    }
-}
-
-fn drain_stale(bus: &mut Bus, stats: &mut FleetStats) {
-    while bus.targets.try_recv().is_some() {
-        stats.stale_messages += 1;
     }
 }
 

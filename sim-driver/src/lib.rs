@@ -3,6 +3,7 @@
 //! stand-in region node for tests and benchmarks.
 
 pub mod fleet;
+pub mod launch;
 pub mod network_report;
 pub mod run;
 pub mod stand_in;

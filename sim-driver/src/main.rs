@@ -180,13 +180,18 @@ async fn run(args: &RunArgs) -> anyhow::Result<()> {
     let session = args.zenoh.open().await?;
     let (trigger, shutdown) = Shutdown::new();
     amod_bus::trigger_on_signals(trigger.clone());
-    // The embedded nodes of the policy would start here, on this session;
-    // `none` needs none.
+    // Without external endpoints the policy's nodes run here, on this session.
+    let embedded = (!args.zenoh.is_external()).then(|| {
+        sim_driver::launch::spawn(&session, &city, settings.policy, &settings.fleet, &shutdown)
+    });
     let mut progress =
         progress_printer(format!("{} seed {}", settings.policy.name(), settings.seed));
     let result =
         sim_driver::run::run(&session, city.clone(), &settings, shutdown, &mut progress).await;
     trigger.trigger();
+    if let Some(embedded) = embedded {
+        embedded.join().await?;
+    }
     let _ = session.close().await;
     let (report, sim) = result?;
     if let Some(dir) = &args.out {

@@ -51,7 +51,7 @@ impl Policy {
 
     /// Whether this build can run it.
     pub fn is_available(self) -> bool {
-        matches!(self, Policy::None)
+        matches!(self, Policy::None | Policy::Lower)
     }
 
     /// Region nodes whose answers the fleet waits for at every tick.
@@ -153,7 +153,7 @@ pub struct RunReport {
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
     /// The policy is not in this build yet.
-    #[error("policy `{0}` is not available yet (only `none` is); see the project's issues")]
+    #[error("policy `{0}` is not available yet (`none` and `lower` are); see the project's issues")]
     Unavailable(&'static str),
     /// The fleet node failed.
     #[error(transparent)]

@@ -2,7 +2,7 @@
 //! every tick for a set of regions, the way a real region node will, with a
 //! trivial policy. It talks to the fleet only over Zenoh.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 
 use amod_bus::{BusError, Publisher, Rejections, Session, Shutdown, Subscription};
 use amod_proto::Keys;
@@ -53,9 +53,8 @@ pub async fn run(
             amod_bus::declare_alive(&session, keys.alive(Role::Coverage, &r.to_string())).await?,
         );
     }
-    // Latest snapshot per region; ticks waiting for their snapshots.
+    // Latest snapshot per region.
     let mut latest: BTreeMap<u32, RegionVehicles> = BTreeMap::new();
-    let mut waiting: BTreeSet<u64> = BTreeSet::new();
     loop {
         let tick = tokio::select! {
             tick = clock.recv() => match tick { Some(t) => t.message, None => return Ok(()) },
@@ -64,7 +63,6 @@ pub async fn run(
         if behaviour == Behaviour::Silent {
             continue;
         }
-        waiting.insert(tick.seq);
         // The snapshots of a tick are published before it: collect them.
         for (r, subscription) in &mut snapshots_by_region {
             while latest.get(r).is_none_or(|s| s.tick_seq < tick.seq) {
@@ -75,22 +73,20 @@ pub async fn run(
                 latest.insert(*r, snapshot);
             }
         }
-        for seq in std::mem::take(&mut waiting) {
-            for (&r, publisher) in &publishers {
-                let targets = match (behaviour, latest.get(&r)) {
-                    (Behaviour::Gather, Some(snapshot)) if snapshot.tick_seq == seq => {
-                        gather(snapshot)
-                    }
-                    _ => Vec::new(),
-                };
-                publisher
-                    .put(&TargetBatch {
-                        tick_seq: seq,
-                        region: r,
-                        targets,
-                    })
-                    .await?;
-            }
+        for (&r, publisher) in &publishers {
+            let targets = match (behaviour, latest.get(&r)) {
+                (Behaviour::Gather, Some(snapshot)) if snapshot.tick_seq == tick.seq => {
+                    gather(snapshot)
+                }
+                _ => Vec::new(),
+            };
+            publisher
+                .put(&TargetBatch {
+                    tick_seq: tick.seq,
+                    region: r,
+                    targets,
+                })
+                .await?;
         }
     }
 }

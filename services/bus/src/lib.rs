@@ -334,13 +334,6 @@ impl Shutdown {
         (ShutdownTrigger(Arc::new(sender)), Shutdown(receiver))
     }
 
-    /// A signal that never fires.
-    pub fn never() -> Shutdown {
-        let (trigger, shutdown) = Self::new();
-        std::mem::forget(trigger);
-        shutdown
-    }
-
     /// Whether it has fired.
     pub fn is_triggered(&self) -> bool {
         *self.0.borrow()

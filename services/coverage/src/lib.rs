@@ -1,0 +1,489 @@
+//! The lower-layer region node: one per region. Every tick it gives each
+//! idle vehicle of its region a coverage target (the weighted 1-median of its
+//! r-limited Voronoi cell, see `amod-coverage-core`); at the end of every
+//! upper step it reports `e^I_k`, `w^{O,I}_k`, `w^{D,I}_k`, `y^I_k` to the
+//! upper layer; when a transfer plan is in force it carries it out for its
+//! region: `floor(u^{IJ}_k)` empty vehicles chosen at random head for the
+//! nearest node of region J, and a vehicle that becomes empty in the region
+//! during the step goes to J with probability `θ^{IJ}_k`.
+//!
+//! A tick is handled once the node holds the tick, its region's snapshot and
+//! the request events of that tick (and, at an upper step when a plan is
+//! expected, the plan), whatever order they arrived in. Messages are
+//! validated (structure by `amod-proto`, then against the city); invalid or
+//! stale ones are dropped and counted.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use amod_bus::{BusError, Publisher, Rejections, Session, Shutdown, Subscription};
+use amod_city::City;
+use amod_city::regions::nearest_by_time;
+use amod_coverage_core::{Coverage, Generator};
+use amod_proto::keys::Role;
+use amod_proto::v1::{
+    self, RegionReport, RegionVehicles, RequestEvents, TargetBatch, Tick, TransferPlan,
+};
+use amod_proto::{KeyError, Keys};
+use rand::Rng;
+
+/// What the node does.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NodeConfig {
+    /// Deployment name (`amod/<fleet>/…`).
+    pub fleet: String,
+    /// The region it serves.
+    pub region: u32,
+    /// Give idle vehicles coverage targets (off for the `upper` policy).
+    pub coverage: bool,
+    /// Wait for the upper layer's plan at every upper step before answering.
+    pub expect_plan: bool,
+    /// r of the r-limited cells, seconds of travel.
+    pub radius_s: f64,
+}
+
+/// Why the node stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum NodeError {
+    /// The bus failed.
+    #[error(transparent)]
+    Bus(#[from] BusError),
+    /// The fleet name is not a valid key chunk.
+    #[error(transparent)]
+    Key(#[from] KeyError),
+    /// The region does not exist in the city.
+    #[error("region {region} does not exist: the city has {regions} regions (0..{regions})")]
+    NoSuchRegion {
+        /// Asked.
+        region: u32,
+        /// Available.
+        regions: usize,
+    },
+}
+
+/// Counters of a node's life.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct NodeStats {
+    /// Ticks answered.
+    pub ticks: u64,
+    /// Reports published.
+    pub reports: u64,
+    /// Refused messages by reason.
+    pub rejected: BTreeMap<String, u64>,
+    /// Valid messages for ticks already handled.
+    pub stale: u64,
+}
+
+/// The request counts of the upper step in progress.
+#[derive(Debug, Clone, Copy, Default)]
+struct StepCounts {
+    from: u32,
+    to: u32,
+    answered: u32,
+}
+
+/// The part of a plan this region carries out.
+#[derive(Debug, Clone)]
+struct PlanInForce {
+    step: u64,
+    /// θ^{IJ} for every J (row I of the ratios).
+    ratios: Vec<f64>,
+    /// floor(u^{IJ}) for every J.
+    transfer_counts: Vec<u32>,
+    /// Every vehicle stays (a failed solve).
+    stay: bool,
+}
+
+struct State {
+    city: Arc<City>,
+    config: NodeConfig,
+    members: Vec<u32>,
+    /// Nodes of every region, for transfers.
+    regions: Vec<Vec<u32>>,
+    coverage: Coverage,
+    ticks: BTreeMap<u64, Tick>,
+    snapshots: BTreeMap<u64, RegionVehicles>,
+    events: BTreeMap<u64, RequestEvents>,
+    plans: BTreeMap<u64, TransferPlan>,
+    handled: u64,
+    counts: StepCounts,
+    plan: Option<PlanInForce>,
+    rejections: Rejections,
+    stats: NodeStats,
+}
+
+/// One checked command: vehicle id, dense node, reason.
+type Command = (u32, u32, v1::TargetReason);
+
+impl State {
+    /// City-level checks of a snapshot: its region and its nodes.
+    fn check_snapshot(&self, snapshot: &RegionVehicles) -> Result<(), &'static str> {
+        if snapshot.region != self.config.region {
+            return Err("snapshot of another region");
+        }
+        let network = &self.city.network;
+        for v in &snapshot.vehicles {
+            if network.index_of(v.node).is_none() || network.index_of(v.next_node).is_none() {
+                return Err("unknown node");
+            }
+        }
+        Ok(())
+    }
+
+    fn check_events(&self, events: &RequestEvents) -> Result<(), &'static str> {
+        let network = &self.city.network;
+        for e in &events.events {
+            if network.index_of(e.origin).is_none() || network.index_of(e.destination).is_none() {
+                return Err("unknown node");
+            }
+        }
+        Ok(())
+    }
+
+    fn check_plan(&self, plan: &TransferPlan) -> Result<(), &'static str> {
+        if plan.regions as usize != self.city.partition.count() {
+            return Err("plan for another number of regions");
+        }
+        Ok(())
+    }
+
+    /// The next tick, if everything it needs has arrived.
+    fn ready(&self) -> Option<u64> {
+        let (&seq, tick) = self.ticks.iter().next()?;
+        if !self.snapshots.contains_key(&seq) || !self.events.contains_key(&seq) {
+            return None;
+        }
+        if tick.upper_due
+            && self.config.expect_plan
+            && !self.plans.contains_key(&(tick.upper_step + 1))
+        {
+            return None;
+        }
+        Some(seq)
+    }
+
+    /// Handles tick `seq`: counts, report, plan, targets.
+    fn handle(&mut self, seq: u64) -> (Option<RegionReport>, TargetBatch) {
+        let tick = self.ticks.remove(&seq).unwrap_or_default();
+        let snapshot = self.snapshots.remove(&seq).unwrap_or_default();
+        let events = self.events.remove(&seq).unwrap_or_default();
+        self.handled = seq;
+        let network = &self.city.network;
+        let here = self.config.region;
+        for e in &events.events {
+            let (Some(o), Some(d)) = (network.index_of(e.origin), network.index_of(e.destination))
+            else {
+                continue;
+            };
+            let from_here = self.city.partition.region_of[o as usize] == here;
+            match v1::RequestEventKind::try_from(e.kind) {
+                Ok(v1::RequestEventKind::Issued) => {
+                    self.counts.from += u32::from(from_here);
+                    self.counts.to += u32::from(self.city.partition.region_of[d as usize] == here);
+                }
+                Ok(v1::RequestEventKind::Matched) => self.counts.answered += u32::from(from_here),
+                _ => {}
+            }
+        }
+        let empty = |v: &v1::VehicleState| {
+            v.status == v1::VehicleStatus::Idle as i32
+                || v.status == v1::VehicleStatus::Relocating as i32
+        };
+        let mut report = None;
+        let mut commands: Vec<Command> = Vec::new();
+        let mut taken: Vec<u32> = Vec::new();
+        if tick.upper_due {
+            report = Some(RegionReport {
+                step: tick.upper_step,
+                region: here,
+                empty_vehicles: snapshot.vehicles.iter().filter(|v| empty(v)).count() as u32,
+                requests_from: self.counts.from,
+                requests_to: self.counts.to,
+                answered: self.counts.answered,
+            });
+            self.counts = StepCounts::default();
+            self.plan = self
+                .plans
+                .remove(&(tick.upper_step + 1))
+                .map(|p| self.region_plan(&p));
+            self.plans.retain(|&step, _| step > tick.upper_step + 1);
+            if let Some(plan) = self.plan.clone() {
+                commands.extend(self.start_transfers(&tick, &snapshot, &plan));
+            }
+        }
+        if let Some(plan) = self.plan.clone() {
+            commands.extend(self.newly_empty_transfers(&tick, &snapshot, &plan, &commands));
+        }
+        taken.extend(commands.iter().map(|c| c.0));
+        if self.config.coverage {
+            commands.extend(self.coverage_targets(&snapshot, &taken));
+        }
+        let targets = commands
+            .into_iter()
+            .map(|(vehicle_id, node, reason)| v1::Target {
+                vehicle_id,
+                node: self.city.network.node(node).osm_id,
+                reason: reason as i32,
+            })
+            .collect();
+        self.stats.ticks += 1;
+        (
+            report,
+            TargetBatch {
+                tick_seq: seq,
+                region: here,
+                targets,
+            },
+        )
+    }
+
+    fn region_plan(&self, plan: &TransferPlan) -> PlanInForce {
+        let r = plan.regions as usize;
+        let i = self.config.region as usize;
+        let failed = !matches!(
+            v1::SolverStatus::try_from(plan.status),
+            Ok(v1::SolverStatus::Solved | v1::SolverStatus::AlmostSolved)
+        );
+        PlanInForce {
+            step: plan.step,
+            ratios: plan.ratios[i * r..(i + 1) * r].to_vec(),
+            transfer_counts: plan.transfers[i * r..(i + 1) * r]
+                .iter()
+                .map(|&t| t.max(0.0) as u32)
+                .collect(),
+            stay: failed,
+        }
+    }
+
+    /// `floor(u^{IJ})` empty vehicles chosen at random head for the nearest node of J.
+    fn start_transfers(
+        &self,
+        tick: &Tick,
+        snapshot: &RegionVehicles,
+        plan: &PlanInForce,
+    ) -> Vec<Command> {
+        if plan.stay {
+            return Vec::new();
+        }
+        let mut rng = amod_city::rng::stream(
+            tick.run_seed,
+            &format!("transfers/{}/{}", self.config.region, plan.step),
+        );
+        let mut candidates: Vec<&v1::VehicleState> = snapshot
+            .vehicles
+            .iter()
+            .filter(|v| {
+                v.status == v1::VehicleStatus::Idle as i32
+                    || v.status == v1::VehicleStatus::Relocating as i32
+            })
+            .collect();
+        candidates.sort_by_key(|v| v.id);
+        let mut commands = Vec::new();
+        for (j, &count) in plan.transfer_counts.iter().enumerate() {
+            if j as u32 == self.config.region {
+                continue;
+            }
+            for _ in 0..count {
+                if candidates.is_empty() {
+                    return commands;
+                }
+                let v = candidates.swap_remove(rng.random_range(0..candidates.len()));
+                if let Some(command) = self.transfer(v, j) {
+                    commands.push(command);
+                }
+            }
+        }
+        commands
+    }
+
+    /// Vehicles that became empty go to J with probability θ^{IJ}.
+    fn newly_empty_transfers(
+        &self,
+        tick: &Tick,
+        snapshot: &RegionVehicles,
+        plan: &PlanInForce,
+        already: &[Command],
+    ) -> Vec<Command> {
+        if plan.stay {
+            return Vec::new();
+        }
+        let mut rng = amod_city::rng::stream(
+            tick.run_seed,
+            &format!("theta/{}/{}", self.config.region, tick.seq),
+        );
+        let mut commands = Vec::new();
+        let mut fresh: Vec<&v1::VehicleState> = snapshot
+            .vehicles
+            .iter()
+            .filter(|v| v.newly_empty && v.status == v1::VehicleStatus::Idle as i32)
+            .filter(|v| !already.iter().any(|c| c.0 == v.id))
+            .collect();
+        fresh.sort_by_key(|v| v.id);
+        for v in fresh {
+            let u: f64 = rng.random();
+            let mut acc = 0.0;
+            for (j, &theta) in plan.ratios.iter().enumerate() {
+                acc += theta;
+                if u < acc {
+                    if j as u32 != self.config.region {
+                        if let Some(command) = self.transfer(v, j) {
+                            commands.push(command);
+                        }
+                    }
+                    break;
+                }
+            }
+        }
+        commands
+    }
+
+    fn transfer(&self, v: &v1::VehicleState, to_region: usize) -> Option<Command> {
+        let from = self.city.network.index_of(v.next_node)?;
+        let target = nearest_by_time(&self.city.paths, from, self.regions.get(to_region)?);
+        Some((v.id, target, v1::TargetReason::Relocate))
+    }
+
+    /// Coverage targets of the idle vehicles not taken by a transfer.
+    fn coverage_targets(&mut self, snapshot: &RegionVehicles, taken: &[u32]) -> Vec<Command> {
+        let mut generators: Vec<Generator> = snapshot
+            .vehicles
+            .iter()
+            .filter(|v| v.status == v1::VehicleStatus::Idle as i32 && !taken.contains(&v.id))
+            .filter_map(|v| {
+                Some(Generator {
+                    vehicle: v.id,
+                    node: self.city.network.index_of(v.next_node)?,
+                })
+            })
+            .collect();
+        generators.sort_by_key(|g| g.vehicle);
+        let targets = amod_coverage_core::targets(
+            &mut self.coverage,
+            &self.city.network,
+            &self.city.paths,
+            &self.city.density,
+            &generators,
+            &self.members,
+            self.config.radius_s,
+        );
+        generators
+            .iter()
+            .zip(targets)
+            .filter(|(g, t)| t.node != g.node)
+            .map(|(_, t)| (t.vehicle, t.node, v1::TargetReason::Coverage))
+            .collect()
+    }
+}
+
+/// Runs the region node until `shutdown`; returns its counters.
+pub async fn run(
+    session: Session,
+    city: Arc<City>,
+    config: NodeConfig,
+    mut shutdown: Shutdown,
+) -> Result<NodeStats, NodeError> {
+    let regions = city.partition.count();
+    if config.region as usize >= regions {
+        return Err(NodeError::NoSuchRegion {
+            region: config.region,
+            regions,
+        });
+    }
+    let keys = Keys::new(&config.fleet)?;
+    let rejections = Rejections::default();
+    let mut clock: Subscription<Tick> =
+        Subscription::new(&session, &keys.clock(), rejections.clone()).await?;
+    let mut vehicles: Subscription<RegionVehicles> = Subscription::new(
+        &session,
+        &keys.region_vehicles(config.region),
+        rejections.clone(),
+    )
+    .await?;
+    let mut requests: Subscription<RequestEvents> =
+        Subscription::new(&session, &keys.requests(), rejections.clone()).await?;
+    let mut plans: Subscription<TransferPlan> =
+        Subscription::new(&session, &keys.plan(), rejections.clone()).await?;
+    let targets = Publisher::new(&session, keys.region_targets(config.region)).await?;
+    let reports = Publisher::new(&session, keys.region_report(config.region)).await?;
+    // Declared last: whoever sees the token can rely on the subscriptions.
+    let _token = amod_bus::declare_alive(
+        &session,
+        keys.alive(Role::Coverage, &config.region.to_string()),
+    )
+    .await?;
+    let regions_nodes = city.partition.members();
+    let mut state = State {
+        members: regions_nodes[config.region as usize].clone(),
+        regions: regions_nodes,
+        coverage: Coverage::new(city.network.node_count()),
+        city,
+        config,
+        ticks: BTreeMap::new(),
+        snapshots: BTreeMap::new(),
+        events: BTreeMap::new(),
+        plans: BTreeMap::new(),
+        handled: 0,
+        counts: StepCounts::default(),
+        plan: None,
+        rejections: rejections.clone(),
+        stats: NodeStats::default(),
+    };
+    tracing::info!(region = state.config.region, "region node up");
+    loop {
+        tokio::select! {
+            tick = clock.recv() => {
+                let Some(tick) = tick else { break };
+                if tick.message.seq <= state.handled {
+                    state.stats.stale += 1;
+                } else {
+                    state.ticks.insert(tick.message.seq, tick.message);
+                }
+            }
+            snapshot = vehicles.recv() => {
+                let Some(snapshot) = snapshot else { break };
+                let snapshot = snapshot.message;
+                match state.check_snapshot(&snapshot) {
+                    Err(reason) => state.rejections.count(format!("region/{}/vehicles: {reason}", state.config.region)),
+                    Ok(()) if snapshot.tick_seq <= state.handled => state.stats.stale += 1,
+                    Ok(()) => { state.snapshots.insert(snapshot.tick_seq, snapshot); }
+                }
+            }
+            events = requests.recv() => {
+                let Some(events) = events else { break };
+                let events = events.message;
+                match state.check_events(&events) {
+                    Err(reason) => state.rejections.count(format!("requests: {reason}")),
+                    Ok(()) if events.tick_seq <= state.handled => state.stats.stale += 1,
+                    Ok(()) => { state.events.insert(events.tick_seq, events); }
+                }
+            }
+            plan = plans.recv() => {
+                let Some(plan) = plan else { break };
+                let plan = plan.message;
+                match state.check_plan(&plan) {
+                    Err(reason) => state.rejections.count(format!("plan: {reason}")),
+                    Ok(()) => { state.plans.insert(plan.step, plan); }
+                }
+            }
+            _ = shutdown.wait() => break,
+        }
+        while let Some(seq) = state.ready() {
+            let (report, batch) = state.handle(seq);
+            if let Some(report) = report {
+                reports.put(&report).await?;
+                state.stats.reports += 1;
+            }
+            targets.put(&batch).await?;
+            // Anything older than the tick just handled can never be used.
+            state.snapshots.retain(|&s, _| s > seq);
+            state.events.retain(|&s, _| s > seq);
+        }
+    }
+    state.stats.rejected = rejections.snapshot();
+    tracing::info!(
+        region = state.config.region,
+        ticks = state.stats.ticks,
+        "region node down"
+    );
+    Ok(state.stats)
+}

@@ -1,0 +1,97 @@
+//! `amod-coverage`: the lower-layer region node of one region.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+
+use amod_bus::{Shutdown, ZenohArgs};
+use amod_city::{City, Scenario};
+use amod_coverage::NodeConfig;
+use anyhow::Context;
+use clap::Parser;
+
+/// The amod region node: every tick, coverage targets for the idle vehicles
+/// of one region (r-limited graph Voronoi cells, demand-weighted 1-median);
+/// every upper step, the region's report; and the upper layer's transfers,
+/// when a plan is in force. Runs until SIGINT or SIGTERM.
+#[derive(Debug, Parser)]
+#[command(name = "amod-coverage", version, about, long_about = None)]
+struct Args {
+    /// Scenario file (TOML): the same as the fleet's.
+    #[arg(long, value_name = "FILE")]
+    scenario: PathBuf,
+    /// Directory against which the scenario's relative data paths are resolved.
+    #[arg(long, value_name = "DIR", env = "AMOD_DATA_DIR")]
+    data_dir: Option<PathBuf>,
+    /// The region this node serves (0-based, west to east).
+    #[arg(long, value_name = "R")]
+    region: u32,
+    /// Deployment name: every key is under amod/<FLEET>/.
+    #[arg(long, default_value = "default", value_name = "NAME")]
+    fleet: String,
+    /// Only carry out the upper layer's transfers; give no coverage targets
+    /// (the `upper` policy).
+    #[arg(long)]
+    no_coverage: bool,
+    /// Wait for the upper layer's plan at every upper step before answering.
+    #[arg(long)]
+    expect_plan: bool,
+    /// r of the r-limited cells, seconds of travel (default: the scenario's lower.radius_s).
+    #[arg(long, value_name = "SECONDS")]
+    radius: Option<f64>,
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+}
+
+async fn run(args: Args) -> anyhow::Result<()> {
+    let scenario = Scenario::read(&args.scenario)?;
+    let city = City::load(&scenario, args.data_dir.as_deref())
+        .with_context(|| format!("cannot load the city of {}", args.scenario.display()))?;
+    let radius_s = args.radius.unwrap_or(scenario.lower.radius_s);
+    if !(radius_s.is_finite() && radius_s > 0.0) {
+        anyhow::bail!("--radius must be a positive number of seconds (got {radius_s})");
+    }
+    let config = NodeConfig {
+        fleet: args.fleet,
+        region: args.region,
+        coverage: !args.no_coverage,
+        expect_plan: args.expect_plan,
+        radius_s,
+    };
+    let session = args.zenoh.open().await?;
+    let (trigger, shutdown) = Shutdown::new();
+    amod_bus::trigger_on_signals(trigger);
+    let result = amod_coverage::run(session.clone(), Arc::new(city), config, shutdown).await;
+    let _ = session.close().await;
+    let stats = result?;
+    tracing::info!(?stats, "stopped");
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .init();
+    let runtime = match tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+    {
+        Ok(runtime) => runtime,
+        Err(e) => {
+            eprintln!("error: cannot start the async runtime: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    match runtime.block_on(run(args)) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("error: {error:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
