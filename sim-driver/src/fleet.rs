@@ -220,6 +220,10 @@ struct Bus {
     regions: Vec<Publisher>,
     targets: Subscription<TargetBatch>,
     rejections: Rejections,
+    /// The first tick under control: answers to earlier ticks are expected
+    /// to trail in and are ignored without counting (their number depends on
+    /// timing, not on the run).
+    first_controlled: u64,
 }
 
 impl Bus {
@@ -237,6 +241,7 @@ impl Bus {
                 .await?,
             rejections,
             keys,
+            first_controlled: u64::MAX,
         })
     }
 
@@ -357,6 +362,9 @@ pub async fn run(
         let bus_start = Instant::now();
         bus.publish_tick(sim, &tick).await?;
         let controlled = sim.time_s() >= config.control_from_s - 1e-9;
+        if controlled && bus.first_controlled == u64::MAX {
+            bus.first_controlled = seq;
+        }
         match config.mode {
             ClockMode::Lockstep { answer_timeout }
                 if controlled && !config.expected_regions.is_empty() =>
@@ -384,6 +392,9 @@ pub async fn run(
                         continue;
                     };
                     let batch = received.message;
+                    if batch.tick_seq < bus.first_controlled {
+                        continue;
+                    }
                     if !controlled
                         || last_applied
                             .get(&region)
@@ -479,6 +490,9 @@ async fn collect_answers(
             continue;
         };
         let batch = received.message;
+        if batch.tick_seq < bus.first_controlled {
+            continue;
+        }
         if batch.tick_seq != tick.seq
             || !config.expected_regions.contains(&region)
             || answers.contains_key(&region)
