@@ -16,7 +16,9 @@ use sim_driver::run::{Policy, RunSettings};
 #[tokio::main]
 async fn main() -> anyhow::Result<()> {
     let mut args = std::env::args().skip(1);
-    let path = args.next().unwrap_or_else(|| "scenarios/builtin.toml".into());
+    let path = args
+        .next()
+        .unwrap_or_else(|| "scenarios/builtin.toml".into());
     let seed: u64 = args.next().map_or(Ok(1), |s| s.parse())?;
     let scenario = Scenario::read(std::path::Path::new(&path))?;
     let data = std::env::var_os("AMOD_DATA_DIR").map(std::path::PathBuf::from);
@@ -27,14 +29,19 @@ async fn main() -> anyhow::Result<()> {
             policy,
             seed,
             vehicles: scenario.fleet.vehicles,
-            mode: ClockMode::Lockstep { answer_timeout: Duration::from_secs(10) },
+            mode: ClockMode::Lockstep {
+                answer_timeout: Duration::from_secs(10),
+            },
             fleet: format!("paired-{}", policy.name()),
             startup_timeout: Duration::from_secs(10),
         };
         let session = ZenohArgs::default().open().await?;
         let (trigger, shutdown) = Shutdown::new();
-        let embedded = sim_driver::launch::spawn(&session, &city, policy, &settings.fleet, &shutdown);
-        let (_, sim) = sim_driver::run::run(&session, city.clone(), &settings, shutdown, &mut |_, _| {}).await?;
+        let embedded =
+            sim_driver::launch::spawn(&session, &city, policy, &settings.fleet, &shutdown);
+        let (_, sim) =
+            sim_driver::run::run(&session, city.clone(), &settings, shutdown, &mut |_, _| {})
+                .await?;
         trigger.trigger();
         embedded.join().await?;
         let (w0, w1) = sim.params().window;
@@ -54,14 +61,40 @@ async fn main() -> anyhow::Result<()> {
     for (policy, o) in &outcomes {
         let waits: Vec<f64> = o.iter().flatten().map(|(d, p)| d + p).collect();
         let delays: Vec<f64> = o.iter().flatten().map(|(d, _)| *d).collect();
-        println!("{:<6} answered {:5}: mean wait {:6.1} s (match delay {:5.1} s + pickup drive {:6.1} s)", policy.name(), waits.len(), mean(&waits), mean(&delays), mean(&waits) - mean(&delays));
+        println!(
+            "{:<6} answered {:5}: mean wait {:6.1} s (match delay {:5.1} s + pickup drive {:6.1} s)",
+            policy.name(),
+            waits.len(),
+            mean(&waits),
+            mean(&delays),
+            mean(&waits) - mean(&delays)
+        );
     }
-    let both: Vec<usize> = (0..outcomes[0].1.len()).filter(|&r| outcomes[0].1[r].is_some() && outcomes[1].1[r].is_some()).collect();
+    let both: Vec<usize> = (0..outcomes[0].1.len())
+        .filter(|&r| outcomes[0].1[r].is_some() && outcomes[1].1[r].is_some())
+        .collect();
     for (policy, o) in &outcomes {
-        let waits: Vec<f64> = both.iter().filter_map(|&r| o[r]).map(|(d, p)| d + p).collect();
-        println!("{:<6} on the {} requests both answered: mean wait {:6.1} s", policy.name(), both.len(), mean(&waits));
+        let waits: Vec<f64> = both
+            .iter()
+            .filter_map(|&r| o[r])
+            .map(|(d, p)| d + p)
+            .collect();
+        println!(
+            "{:<6} on the {} requests both answered: mean wait {:6.1} s",
+            policy.name(),
+            both.len(),
+            mean(&waits)
+        );
     }
-    let only_lower: Vec<f64> = (0..outcomes[1].1.len()).filter(|&r| outcomes[0].1[r].is_none()).filter_map(|r| outcomes[1].1[r]).map(|(d, p)| d + p).collect();
-    println!("lower  on the {} requests only it answered: mean wait {:6.1} s", only_lower.len(), mean(&only_lower));
+    let only_lower: Vec<f64> = (0..outcomes[1].1.len())
+        .filter(|&r| outcomes[0].1[r].is_none())
+        .filter_map(|r| outcomes[1].1[r])
+        .map(|(d, p)| d + p)
+        .collect();
+    println!(
+        "lower  on the {} requests only it answered: mean wait {:6.1} s",
+        only_lower.len(),
+        mean(&only_lower)
+    );
     Ok(())
 }

@@ -325,10 +325,10 @@ impl State {
             for (j, &theta) in plan.ratios.iter().enumerate() {
                 acc += theta;
                 if u < acc {
-                    if j as u32 != self.config.region {
-                        if let Some(command) = self.transfer(v, j) {
-                            commands.push(command);
-                        }
+                    if j as u32 != self.config.region
+                        && let Some(command) = self.transfer(v, j)
+                    {
+                        commands.push(command);
                     }
                     break;
                 }

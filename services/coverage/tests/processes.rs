@@ -66,9 +66,7 @@ impl Drop for Nodes {
 fn deterministic(report: &RunReport) -> serde_json::Value {
     let mut json = serde_json::to_value(report).unwrap_or_default();
     if let Some(map) = json.as_object_mut() {
-        map.retain(|k, _| {
-            !(k == "wall_s" || k.ends_with("_ms") || k.ends_with("_us"))
-        });
+        map.retain(|k, _| !(k == "wall_s" || k.ends_with("_ms") || k.ends_with("_us")));
     }
     json
 }
