@@ -44,12 +44,12 @@ pub enum ValidationError {
         limit: usize,
     },
     /// The bytes are not a valid encoding of the message.
-    #[error("{message}: payload does not decode: {source}")]
+    #[error("{message}: payload does not decode: {cause}")]
     Decode {
         /// Message type expected.
         message: &'static str,
         /// prost's error.
-        source: prost::DecodeError,
+        cause: prost::DecodeError,
     },
     /// A required field is left at its default value.
     #[error("required field `{field}` is not set")]
@@ -150,9 +150,9 @@ pub fn decode<M: Message + Default + Validate>(bytes: &[u8]) -> Result<M, Valida
             limit: MAX_PAYLOAD_BYTES,
         });
     }
-    let message = M::decode(bytes).map_err(|source| ValidationError::Decode {
+    let message = M::decode(bytes).map_err(|cause| ValidationError::Decode {
         message: M::NAME,
-        source,
+        cause,
     })?;
     message.validate()?;
     Ok(message)

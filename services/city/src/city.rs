@@ -21,29 +21,29 @@ pub enum CityError {
     #[error(transparent)]
     Scenario(#[from] ScenarioError),
     /// The network file cannot be read.
-    #[error("cannot read network {}: {source}", path.display())]
+    #[error("cannot read network {}: {cause}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
         /// The cause.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The network file is malformed.
-    #[error("network {}: {source}", path.display())]
+    #[error("network {}: {cause}", path.display())]
     Graphml {
         /// The file.
         path: PathBuf,
         /// What is wrong.
-        source: GraphmlError,
+        cause: GraphmlError,
     },
     /// The network cannot be built.
-    #[error("network: {0}")]
+    #[error(transparent)]
     Network(#[from] NetworkError),
     /// Regions cannot be formed.
-    #[error("regions: {0}")]
+    #[error(transparent)]
     Regions(#[from] RegionError),
     /// Demand cannot be read or calibrated.
-    #[error("demand: {0}")]
+    #[error(transparent)]
     Demand(#[from] DemandError),
 }
 
@@ -121,12 +121,11 @@ fn load_network(
         NetworkSource::Graphml => {
             let relative = config.graphml.as_deref().unwrap_or(Path::new(""));
             let path = Scenario::resolve("network.graphml", relative, data_dir)?;
-            let text = std::fs::read_to_string(&path).map_err(|source| CityError::Io {
+            let text = std::fs::read_to_string(&path).map_err(|cause| CityError::Io {
                 path: path.clone(),
-                source,
+                cause,
             })?;
-            let raw =
-                graphml::parse(&text).map_err(|source| CityError::Graphml { path, source })?;
+            let raw = graphml::parse(&text).map_err(|cause| CityError::Graphml { path, cause })?;
             let (network, cleaning) = Network::from_raw(&raw, &speeds)?;
             Ok((network, cleaning, None))
         }

@@ -17,20 +17,20 @@ use crate::regions::Partition;
 #[derive(Debug, thiserror::Error)]
 pub enum DemandError {
     /// The file cannot be opened or read.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {cause}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
         /// The cause.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The CSV structure is broken.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {cause}", path.display())]
     Csv {
         /// The file.
         path: PathBuf,
         /// The cause.
-        source: csv::Error,
+        cause: csv::Error,
     },
     /// A required column is missing from the header.
     #[error("{}: the header has no `{column}` column", path.display())]
@@ -71,9 +71,9 @@ pub enum DemandError {
 // CSV reading
 
 fn open_csv(path: &Path) -> Result<csv::Reader<std::fs::File>, DemandError> {
-    let file = std::fs::File::open(path).map_err(|source| DemandError::Io {
+    let file = std::fs::File::open(path).map_err(|cause| DemandError::Io {
         path: path.to_owned(),
-        source,
+        cause,
     })?;
     Ok(csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
@@ -88,9 +88,9 @@ fn columns<const N: usize>(
 ) -> Result<[usize; N], DemandError> {
     let header = reader
         .headers()
-        .map_err(|source| DemandError::Csv {
+        .map_err(|cause| DemandError::Csv {
             path: path.to_owned(),
-            source,
+            cause,
         })?
         .clone();
     let mut found = [0usize; N];
@@ -169,9 +169,9 @@ pub fn read_od_csv(path: &Path) -> Result<Vec<OdRow>, DemandError> {
     let names = ["o_lon", "o_lat", "d_lon", "d_lat", "trips"];
     let mut rows = Vec::new();
     for record in reader.records() {
-        let record = record.map_err(|source| DemandError::Csv {
+        let record = record.map_err(|cause| DemandError::Csv {
             path: path.to_owned(),
-            source,
+            cause,
         })?;
         let mut v = [0.0; 5];
         for k in 0..5 {
@@ -326,9 +326,9 @@ pub fn read_trips_profile(path: &Path) -> Result<HourlyProfile, DemandError> {
     let mut speeds = Vec::new();
     let mut trips = 0usize;
     for record in reader.records() {
-        let record = record.map_err(|source| DemandError::Csv {
+        let record = record.map_err(|cause| DemandError::Csv {
             path: path.to_owned(),
-            source,
+            cause,
         })?;
         let text = field(&record, pickup, path, "pickup_time")?;
         let t = seconds_of_day(text).ok_or_else(|| DemandError::BadField {

@@ -59,7 +59,8 @@ pub enum GraphmlError {
     /// The file ends before its elements are closed.
     #[error("file is truncated: it ends inside {open}")]
     Truncated {
-        /// The innermost element left open, e.g. `<edge source="1" target="2">`.
+        /// The elements left open, outermost first, e.g.
+        /// `<graphml> > <graph> > <edge source="1" target="2">`.
         open: String,
     },
     /// There is no `<graph>` element, or it has no node.
@@ -319,8 +320,12 @@ pub fn parse(text: &str) -> Result<RawGraph, GraphmlError> {
             _ => {}
         }
     }
-    if let Some(innermost) = stack.pop() {
-        return Err(GraphmlError::Truncated { open: innermost });
+    if !stack.is_empty() {
+        // The path of open elements, outermost first, e.g.
+        // `<graphml> > <graph> > <node id="5"> > <data key="d4">`.
+        return Err(GraphmlError::Truncated {
+            open: stack.join(" > "),
+        });
     }
     build(nodes, edges, directed)
 }
@@ -540,7 +545,10 @@ mod tests {
         let cut = &full[..full.find("</edge>").unwrap_or(full.len())];
         match parse(cut) {
             Err(GraphmlError::Truncated { open }) => {
-                assert_eq!(open, "<edge source=\"1\" target=\"2\">")
+                assert_eq!(
+                    open,
+                    "<graphml> > <graph> > <edge source=\"1\" target=\"2\">"
+                )
             }
             other => panic!("expected Truncated, got {other:?}"),
         }

@@ -19,12 +19,12 @@ pub const PAPER_PHI_D: [f64; 5] = [0.16, 0.28, 0.17, 0.27, 0.12];
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
     /// The file cannot be read.
-    #[error("cannot read scenario {}: {source}", path.display())]
+    #[error("cannot read scenario {}: {cause}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
         /// The cause.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The TOML is malformed, or a key is unknown or of the wrong type.
     #[error("scenario {}: {message}", path.display())]
@@ -391,9 +391,9 @@ impl Scenario {
 
     /// Reads and validates a scenario file.
     pub fn read(path: &Path) -> Result<Self, ScenarioError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+        let text = std::fs::read_to_string(path).map_err(|cause| ScenarioError::Io {
             path: path.to_owned(),
-            source,
+            cause,
         })?;
         Self::from_toml(&text, path)
     }
