@@ -91,6 +91,9 @@ pub enum FleetError {
         /// The wait.
         timeout: Duration,
     },
+    /// The expected region nodes repeat or name regions the city lacks.
+    #[error("expected region nodes {0:?} repeat or name regions the city does not have")]
+    BadExpectation(Vec<u32>),
     /// A shutdown signal arrived.
     #[error("interrupted at simulated time {sim_time_s:.0} s")]
     Interrupted {
@@ -220,9 +223,9 @@ struct Bus {
     regions: Vec<Publisher>,
     targets: Subscription<TargetBatch>,
     rejections: Rejections,
-    /// The first tick under control: answers to earlier ticks are expected
-    /// to trail in and are ignored without counting (their number depends on
-    /// timing, not on the run).
+    /// Live mode: the first tick under control; answers to earlier ticks
+    /// trail in and are ignored without counting (their number depends on
+    /// timing, not on the run). Lockstep waits for every tick instead.
     first_controlled: u64,
 }
 
@@ -324,6 +327,16 @@ pub async fn run(
     let started = Instant::now();
     let keys = Keys::new(&config.fleet)?;
     let city = sim.city().clone();
+    let mut expected = config.expected_regions.clone();
+    expected.sort_unstable();
+    expected.dedup();
+    if expected.len() != config.expected_regions.len()
+        || expected
+            .iter()
+            .any(|&r| r as usize >= city.partition.count())
+    {
+        return Err(FleetError::BadExpectation(config.expected_regions.clone()));
+    }
     let scenario = &city.scenario;
     let mut bus = Bus::new(session, keys.clone(), city.partition.count()).await?;
     let _token = amod_bus::declare_alive(session, keys.alive(Role::Fleet, "sim")).await?;
@@ -366,9 +379,9 @@ pub async fn run(
             bus.first_controlled = seq;
         }
         match config.mode {
-            ClockMode::Lockstep { answer_timeout }
-                if controlled && !config.expected_regions.is_empty() =>
-            {
+            // Lockstep waits for every tick's answers, also before control
+            // starts (they are then ignored): nodes never fall behind.
+            ClockMode::Lockstep { answer_timeout } if !config.expected_regions.is_empty() => {
                 let answers = collect_answers(
                     &mut bus,
                     sim,
@@ -379,11 +392,13 @@ pub async fn run(
                     &mut stats,
                 )
                 .await?;
-                for commands in answers.values() {
-                    apply(sim, commands, &mut stats);
+                if controlled {
+                    for (&region, commands) in &answers {
+                        apply(sim, region, commands, &mut stats);
+                    }
                 }
             }
-            // Before control starts, answers are expected and ignored.
+            // Nobody is expected: anything that comes is ignored.
             ClockMode::Lockstep { .. } => while bus.targets.try_recv().is_some() {},
             ClockMode::Live { .. } => {
                 while let Some(received) = bus.targets.try_recv() {
@@ -406,7 +421,7 @@ pub async fn run(
                     match city_check(sim, region, &batch) {
                         Ok(commands) => {
                             last_applied.insert(region, batch.tick_seq);
-                            apply(sim, &commands, &mut stats);
+                            apply(sim, region, &commands, &mut stats);
                         }
                         Err(reason) => bus
                             .rejections
@@ -418,7 +433,8 @@ pub async fn run(
         stats.bus += bus_start.elapsed();
         stats.ticks += 1;
         let sim_start_wall = Instant::now();
-        let next = (sim.time_s() + tick_s).min(config.end_s);
+        // Tick k is at sim_start + k · T_l exactly (no drift from rounding).
+        let next = (sim_start + seq as f64 * tick_s).min(config.end_s);
         sim.advance_to(next);
         stats.simulate += sim_start_wall.elapsed();
         progress(sim.time_s(), config.end_s);
@@ -438,12 +454,14 @@ pub async fn run(
     Ok(stats)
 }
 
-fn apply(
-    sim: &mut Simulator,
-    commands: &[(usize, u32, Option<TargetReason>)],
-    stats: &mut FleetStats,
-) {
+/// Applies the commands of `region`'s node; a command for a vehicle that is
+/// no longer empty, or no longer in that region (live mode), is skipped.
+fn apply(sim: &mut Simulator, region: u32, commands: &[Command], stats: &mut FleetStats) {
     for &(vehicle, node, reason) in commands {
+        if sim.region_of_vehicle(vehicle) != region {
+            stats.stale_targets += 1;
+            continue;
+        }
         match sim.apply_target(vehicle, node, reason) {
             Ok(()) => stats.targets_applied += 1,
             Err(_) => stats.stale_targets += 1,
@@ -490,9 +508,6 @@ async fn collect_answers(
             continue;
         };
         let batch = received.message;
-        if batch.tick_seq < bus.first_controlled {
-            continue;
-        }
         if batch.tick_seq != tick.seq
             || !config.expected_regions.contains(&region)
             || answers.contains_key(&region)

@@ -472,6 +472,15 @@ impl Scenario {
         let u = &self.upper;
         positive("upper.step_s", u.step_s)?;
         positive("lower.step_s", self.lower.step_s)?;
+        if self.lower.step_s.fract() != 0.0 {
+            return Err(invalid(
+                "lower.step_s",
+                format!(
+                    "must be a whole number of seconds, the simulator's step (got {})",
+                    self.lower.step_s
+                ),
+            ));
+        }
         let ratio = u.step_s / self.lower.step_s;
         if (ratio - ratio.round()).abs() > 1e-9 {
             return Err(invalid(

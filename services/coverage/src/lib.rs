@@ -70,8 +70,10 @@ pub struct NodeStats {
     pub reports: u64,
     /// Refused messages by reason.
     pub rejected: BTreeMap<String, u64>,
-    /// Valid messages for ticks already handled.
+    /// Valid messages for ticks already handled, and plans for steps in force.
     pub stale: u64,
+    /// Live mode: incomplete ticks given up for a later complete one.
+    pub skipped: u64,
 }
 
 /// The request counts of the upper step in progress.
@@ -106,10 +108,17 @@ struct State {
     events: BTreeMap<u64, RequestEvents>,
     plans: BTreeMap<u64, TransferPlan>,
     handled: u64,
+    /// The last tick whose request counts are taken.
+    reported: u64,
     counts: StepCounts,
     plan: Option<PlanInForce>,
     rejections: Rejections,
     stats: NodeStats,
+}
+
+/// Empty: idle or relocating.
+fn is_empty(v: &v1::VehicleState) -> bool {
+    v.status == v1::VehicleStatus::Idle as i32 || v.status == v1::VehicleStatus::Relocating as i32
 }
 
 /// One checked command: vehicle id, dense node, reason.
@@ -130,14 +139,18 @@ impl State {
         Ok(())
     }
 
-    fn check_events(&self, events: &RequestEvents) -> Result<(), &'static str> {
+    /// Drops the events that name nodes outside the city (counted); the
+    /// others of the batch stay usable.
+    fn clean_events(&self, events: &mut RequestEvents) {
         let network = &self.city.network;
-        for e in &events.events {
-            if network.index_of(e.origin).is_none() || network.index_of(e.destination).is_none() {
-                return Err("unknown node");
-            }
+        let before = events.events.len();
+        events.events.retain(|e| {
+            network.index_of(e.origin).is_some() && network.index_of(e.destination).is_some()
+        });
+        for _ in events.events.len()..before {
+            self.rejections
+                .count("requests: event with an unknown node");
         }
-        Ok(())
     }
 
     fn check_plan(&self, plan: &TransferPlan) -> Result<(), &'static str> {
@@ -147,27 +160,42 @@ impl State {
         Ok(())
     }
 
-    /// The next tick, if everything it needs has arrived.
-    fn ready(&self) -> Option<u64> {
-        let (&seq, tick) = self.ticks.iter().next()?;
-        if !self.snapshots.contains_key(&seq) || !self.events.contains_key(&seq) {
-            return None;
+    /// The lowest tick whose snapshot and events are in and whose counts are
+    /// not yet taken. In live mode, incomplete ticks older than a complete
+    /// one are given up (a message was lost), so one loss cannot stall the node.
+    fn next_to_report(&mut self) -> Option<u64> {
+        let complete =
+            |seq: &u64| self.snapshots.contains_key(seq) && self.events.contains_key(seq);
+        let first_complete = self
+            .ticks
+            .keys()
+            .copied()
+            .filter(|s| *s > self.reported)
+            .find(|s| complete(s))?;
+        let (&lowest, tick) = self.ticks.range(self.reported + 1..).next()?;
+        if lowest != first_complete {
+            if tick.lockstep {
+                return None;
+            }
+            let lost: Vec<u64> = self
+                .ticks
+                .range(self.reported + 1..first_complete)
+                .map(|(&s, _)| s)
+                .collect();
+            for seq in lost {
+                self.ticks.remove(&seq);
+                self.stats.skipped += 1;
+            }
         }
-        if tick.upper_due
-            && self.config.expect_plan
-            && !self.plans.contains_key(&(tick.upper_step + 1))
-        {
-            return None;
-        }
-        Some(seq)
+        Some(first_complete)
     }
 
-    /// Handles tick `seq`: counts, report, plan, targets.
-    fn handle(&mut self, seq: u64) -> (Option<RegionReport>, TargetBatch) {
-        let tick = self.ticks.remove(&seq).unwrap_or_default();
-        let snapshot = self.snapshots.remove(&seq).unwrap_or_default();
+    /// Takes the request counts of tick `seq`; at the end of an upper step,
+    /// returns the step's report (published before any plan can exist).
+    fn report(&mut self, seq: u64) -> Option<RegionReport> {
+        self.reported = seq;
+        let tick = self.ticks.get(&seq).cloned().unwrap_or_default();
         let events = self.events.remove(&seq).unwrap_or_default();
-        self.handled = seq;
         let network = &self.city.network;
         let here = self.config.region;
         for e in &events.events {
@@ -185,23 +213,47 @@ impl State {
                 _ => {}
             }
         }
-        let empty = |v: &v1::VehicleState| {
-            v.status == v1::VehicleStatus::Idle as i32
-                || v.status == v1::VehicleStatus::Relocating as i32
-        };
-        let mut report = None;
+        if !tick.upper_due {
+            return None;
+        }
+        let snapshot = self.snapshots.get(&seq)?;
+        let empty = snapshot.vehicles.iter().filter(|v| is_empty(v)).count() as u32;
+        let counts = std::mem::take(&mut self.counts);
+        Some(RegionReport {
+            step: tick.upper_step,
+            region: here,
+            empty_vehicles: empty,
+            requests_from: counts.from,
+            requests_to: counts.to,
+            answered: counts.answered,
+        })
+    }
+
+    /// The next reported tick whose targets can be computed: at an upper
+    /// step with a plan expected, once the plan for the next step is in.
+    fn ready(&self) -> Option<u64> {
+        let (&seq, tick) = self.ticks.iter().next()?;
+        if seq > self.reported {
+            return None;
+        }
+        if tick.upper_due
+            && self.config.expect_plan
+            && !self.plans.contains_key(&(tick.upper_step + 1))
+        {
+            return None;
+        }
+        Some(seq)
+    }
+
+    /// The targets of tick `seq`: transfers of the plan in force, coverage.
+    fn handle(&mut self, seq: u64) -> TargetBatch {
+        let tick = self.ticks.remove(&seq).unwrap_or_default();
+        let snapshot = self.snapshots.remove(&seq).unwrap_or_default();
+        self.handled = seq;
+        let here = self.config.region;
         let mut commands: Vec<Command> = Vec::new();
         let mut taken: Vec<u32> = Vec::new();
         if tick.upper_due {
-            report = Some(RegionReport {
-                step: tick.upper_step,
-                region: here,
-                empty_vehicles: snapshot.vehicles.iter().filter(|v| empty(v)).count() as u32,
-                requests_from: self.counts.from,
-                requests_to: self.counts.to,
-                answered: self.counts.answered,
-            });
-            self.counts = StepCounts::default();
             self.plan = self
                 .plans
                 .remove(&(tick.upper_step + 1))
@@ -227,14 +279,11 @@ impl State {
             })
             .collect();
         self.stats.ticks += 1;
-        (
-            report,
-            TargetBatch {
-                tick_seq: seq,
-                region: here,
-                targets,
-            },
-        )
+        TargetBatch {
+            tick_seq: seq,
+            region: here,
+            targets,
+        }
     }
 
     fn region_plan(&self, plan: &TransferPlan) -> PlanInForce {
@@ -272,10 +321,7 @@ impl State {
         let mut candidates: Vec<&v1::VehicleState> = snapshot
             .vehicles
             .iter()
-            .filter(|v| {
-                v.status == v1::VehicleStatus::Idle as i32
-                    || v.status == v1::VehicleStatus::Relocating as i32
-            })
+            .filter(|v| is_empty(v) && !self.leaving(v))
             .collect();
         candidates.sort_by_key(|v| v.id);
         let mut commands = Vec::new();
@@ -335,6 +381,16 @@ impl State {
             }
         }
         commands
+    }
+
+    /// Already on its way to another region (under a previous transfer).
+    fn leaving(&self, v: &v1::VehicleState) -> bool {
+        v.target_node != 0
+            && self
+                .city
+                .network
+                .index_of(v.target_node)
+                .is_some_and(|t| self.city.partition.region_of[t as usize] != self.config.region)
     }
 
     fn transfer(&self, v: &v1::VehicleState, to_region: usize) -> Option<Command> {
@@ -423,6 +479,7 @@ pub async fn run(
         events: BTreeMap::new(),
         plans: BTreeMap::new(),
         handled: 0,
+        reported: 0,
         counts: StepCounts::default(),
         plan: None,
         rejections: rejections.clone(),
@@ -433,7 +490,7 @@ pub async fn run(
         tokio::select! {
             tick = clock.recv() => {
                 let Some(tick) = tick else { break };
-                if tick.message.seq <= state.handled {
+                if tick.message.seq <= state.reported {
                     state.stats.stale += 1;
                 } else {
                     state.ticks.insert(tick.message.seq, tick.message);
@@ -444,17 +501,18 @@ pub async fn run(
                 let snapshot = snapshot.message;
                 match state.check_snapshot(&snapshot) {
                     Err(reason) => state.rejections.count(format!("region/{}/vehicles: {reason}", state.config.region)),
-                    Ok(()) if snapshot.tick_seq <= state.handled => state.stats.stale += 1,
+                    Ok(()) if snapshot.tick_seq <= state.reported => state.stats.stale += 1,
                     Ok(()) => { state.snapshots.insert(snapshot.tick_seq, snapshot); }
                 }
             }
             events = requests.recv() => {
                 let Some(events) = events else { break };
-                let events = events.message;
-                match state.check_events(&events) {
-                    Err(reason) => state.rejections.count(format!("requests: {reason}")),
-                    Ok(()) if events.tick_seq <= state.handled => state.stats.stale += 1,
-                    Ok(()) => { state.events.insert(events.tick_seq, events); }
+                let mut events = events.message;
+                if events.tick_seq <= state.reported {
+                    state.stats.stale += 1;
+                } else {
+                    state.clean_events(&mut events);
+                    state.events.insert(events.tick_seq, events);
                 }
             }
             plan = plans.recv() => {
@@ -462,17 +520,24 @@ pub async fn run(
                 let plan = plan.message;
                 match state.check_plan(&plan) {
                     Err(reason) => state.rejections.count(format!("plan: {reason}")),
+                    // Without an upper layer in the run, plans are not ours to apply.
+                    Ok(()) if !state.config.expect_plan => state.stats.stale += 1,
+                    // A plan for a step already in force is too late; the first plan of a step wins.
+                    Ok(()) if state.plan.as_ref().is_some_and(|p| plan.step <= p.step) || state.plans.contains_key(&plan.step) => state.stats.stale += 1,
                     Ok(()) => { state.plans.insert(plan.step, plan); }
                 }
             }
             _ = shutdown.wait() => break,
         }
-        while let Some(seq) = state.ready() {
-            let (report, batch) = state.handle(seq);
-            if let Some(report) = report {
+        // Reports first: the upper layer plans from them.
+        while let Some(seq) = state.next_to_report() {
+            if let Some(report) = state.report(seq) {
                 reports.put(&report).await?;
                 state.stats.reports += 1;
             }
+        }
+        while let Some(seq) = state.ready() {
+            let batch = state.handle(seq);
             targets.put(&batch).await?;
             // Anything older than the tick just handled can never be used.
             state.snapshots.retain(|&s, _| s > seq);
