@@ -224,8 +224,15 @@ pub struct Model {
     pivots: Vec<usize>,
     /// Coordinates fixed by the known rows.
     known_rank: usize,
-    /// Upper triangle of the Hessian over the free coordinates (CSC).
+    /// The Hessian over the free coordinates is `V D Vᵀ`; the QP is solved
+    /// in `z = Vᵀ c_f`, where it is diagonal (`D`, CSC) and the KKT system
+    /// factors several times faster.
     hessian: CscMatrix<f64>,
+    /// V (free × free).
+    basis: DMatrix<f64>,
+    /// The constraint matrix in z (row sums of the first step, then −u_f,
+    /// then −y_f), CSC; data-only.
+    constraints: CscMatrix<f64>,
     /// Columns of the data's Hankel matrix.
     pub columns: usize,
 }
@@ -358,7 +365,54 @@ impl Model {
                 }
             }
         }
-        let hessian = upper_csc(&hess);
+        // hess holds the upper triangle: mirror it, then diagonalize.
+        for x in 0..free {
+            for z in 0..x {
+                hess[(x, z)] = hess[(z, x)];
+            }
+        }
+        // (nalgebra cannot diagonalize an empty matrix: degenerate data.)
+        let (basis, eigenvalues) = if free == 0 {
+            (DMatrix::zeros(0, 0), Vec::new())
+        } else {
+            let eigen = hess.symmetric_eigen();
+            (
+                eigen.eigenvectors,
+                eigen.eigenvalues.iter().copied().collect(),
+            )
+        };
+        let hessian = CscMatrix::new_from_triplets(
+            free,
+            free,
+            (0..free).collect(),
+            (0..free).collect(),
+            eigenvalues,
+        );
+        // Constraint rows over c_f, then times V.
+        let mut rows_cf = Vec::new();
+        for i in 0..r {
+            let mut coefs = vec![0.0; free];
+            for j in 0..r {
+                let row = blocks.uf.0 + i * r + j;
+                for (c, a) in coefs
+                    .iter_mut()
+                    .zip(&compact[row * rank + known_rank..(row + 1) * rank])
+                {
+                    *c += a;
+                }
+            }
+            rows_cf.push(coefs);
+        }
+        for row in (blocks.uf.0..blocks.uf.1).chain(blocks.yf.0..blocks.yf.1) {
+            rows_cf.push(
+                compact[row * rank + known_rank..(row + 1) * rank]
+                    .iter()
+                    .map(|a| -a)
+                    .collect(),
+            );
+        }
+        let a_cf = DMatrix::from_fn(rows_cf.len(), free, |i, j| rows_cf[i][j]);
+        let constraints = dense_csc(&(&a_cf * &basis));
         Ok(Self {
             dims,
             weights,
@@ -368,6 +422,8 @@ impl Model {
             pivots,
             known_rank,
             hessian,
+            basis,
+            constraints,
             columns,
         })
     }
@@ -481,47 +537,21 @@ impl Model {
                 *qx += 2.0 * self.weights.lambda_y * residual * ax;
             }
         }
-        // Constraints: first-step row sums (zero cone), u ≥ 0 and y ≥ 0.
-        let mut triplets: (Vec<usize>, Vec<usize>, Vec<f64>) = (Vec::new(), Vec::new(), Vec::new());
-        let mut rhs = Vec::new();
-        let push_row = |coefs: &[f64],
-                        value: f64,
-                        rhs: &mut Vec<f64>,
-                        t: &mut (Vec<usize>, Vec<usize>, Vec<f64>)| {
-            let row = rhs.len();
-            for (x, &a) in coefs.iter().enumerate() {
-                if a != 0.0 {
-                    t.0.push(row);
-                    t.1.push(x);
-                    t.2.push(a);
-                }
-            }
-            rhs.push(value);
-        };
+        // Constraints: first-step row sums (zero cone), u ≥ 0 and y ≥ 0;
+        // their matrix is data-only, only the right-hand side is new.
+        let mut rhs = Vec::with_capacity(self.constraints.m);
         for i in 0..r {
-            let mut coefs = vec![0.0; free];
-            let mut fixed_sum = 0.0;
-            for j in 0..r {
-                let (fixed, a) = split(self.blocks.uf.0 + i * r + j);
-                fixed_sum += fixed;
-                for (cx, ax) in coefs.iter_mut().zip(a) {
-                    *cx += ax;
-                }
-            }
-            push_row(&coefs, online.empty[i] - fixed_sum, &mut rhs, &mut triplets);
+            let fixed_sum: f64 = (0..r).map(|j| split(self.blocks.uf.0 + i * r + j).0).sum();
+            rhs.push(online.empty[i] - fixed_sum);
         }
         let equalities = rhs.len();
         for i in (self.blocks.uf.0..self.blocks.uf.1).chain(self.blocks.yf.0..self.blocks.yf.1) {
-            let (fixed, a) = split(i);
-            let negated: Vec<f64> = a.iter().map(|x| -x).collect();
-            push_row(&negated, fixed, &mut rhs, &mut triplets);
+            rhs.push(split(i).0);
         }
-        let a =
-            match CscMatrix::new_from_triplets(rhs.len(), free, triplets.0, triplets.1, triplets.2)
-            {
-                a if a.n == free => a,
-                _ => return Plan::stay(r, Status::Failed),
-            };
+        // The linear term in z.
+        let q_z: Vec<f64> = (0..free)
+            .map(|k| (0..free).map(|x| self.basis[(x, k)] * q[x]).sum())
+            .collect();
         let cones: Vec<SupportedConeT<f64>> = vec![
             ZeroConeT(equalities),
             NonnegativeConeT(rhs.len() - equalities),
@@ -533,8 +563,14 @@ impl Model {
         else {
             return Plan::stay(r, Status::Failed);
         };
-        let Ok(mut solver) = DefaultSolver::new(&self.hessian, &q, &a, &rhs, &cones, settings)
-        else {
+        let Ok(mut solver) = DefaultSolver::new(
+            &self.hessian,
+            &q_z,
+            &self.constraints,
+            &rhs,
+            &cones,
+            settings,
+        ) else {
             return Plan::stay(r, Status::Failed);
         };
         solver.solve();
@@ -551,10 +587,13 @@ impl Model {
         if !status.is_usable() {
             return Plan::stay(r, status);
         }
-        let cf = &solver.solution.x;
+        let z = &solver.solution.x;
+        let cf: Vec<f64> = (0..free)
+            .map(|x| (0..free).map(|k| self.basis[(x, k)] * z[k]).sum())
+            .collect();
         let value = |i: usize| -> f64 {
             let (fixed, a) = split(i);
-            fixed + a.iter().zip(cf).map(|(x, c)| x * c).sum::<f64>()
+            fixed + a.iter().zip(&cf).map(|(x, c)| x * c).sum::<f64>()
         };
         let optimum: Vec<Vec<f64>> = (0..d.horizon)
             .map(|s| {
@@ -611,12 +650,11 @@ pub fn ratios(optimum: &[Vec<f64>], r: usize) -> Vec<f64> {
     theta
 }
 
-/// The upper triangle of a dense symmetric matrix, as CSC.
-fn upper_csc(m: &DMatrix<f64>) -> CscMatrix<f64> {
-    let n = m.nrows();
+/// A dense matrix as CSC (zeros dropped).
+fn dense_csc(m: &DMatrix<f64>) -> CscMatrix<f64> {
     let (mut rows, mut cols, mut vals) = (Vec::new(), Vec::new(), Vec::new());
-    for j in 0..n {
-        for i in 0..=j {
+    for j in 0..m.ncols() {
+        for i in 0..m.nrows() {
             let v = m[(i, j)];
             if v != 0.0 {
                 rows.push(i);
@@ -625,5 +663,5 @@ fn upper_csc(m: &DMatrix<f64>) -> CscMatrix<f64> {
             }
         }
     }
-    CscMatrix::new_from_triplets(n, n, rows, cols, vals)
+    CscMatrix::new_from_triplets(m.nrows(), m.ncols(), rows, cols, vals)
 }

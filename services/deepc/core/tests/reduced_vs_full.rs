@@ -239,12 +239,11 @@ fn infeasible_and_degenerate_inputs_give_failed_plans() {
     // non-zero past is inconsistent with it.
     let zeros: Vec<Sample> = data
         .iter()
-        .map(|s| Sample {
+        .map(|_| Sample {
             u: vec![0.0; 4],
             w_o: vec![0.0; 2],
             w_d: vec![0.0; 2],
             y: vec![0.0; 2],
-            ..s.clone()
         })
         .collect();
     let degenerate = match Model::new(&zeros, d, weights()) {
