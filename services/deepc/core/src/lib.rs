@@ -27,11 +27,19 @@
 //! Cholesky factor of `H Hᵀ`, computed in row order with exactly dependent
 //! rows kept as combinations of the earlier ones (they add no coordinate);
 //! nothing is truncated, so the reduction is exact.
+//!
+//! **Fast solve.** Offline, the Hessian is diagonalized (`V D Vᵀ`) and the
+//! constraint matrix `K` (first-step row sums, `u_f ≥ 0`, `y_f ≥ 0`) is
+//! expressed in `z = Vᵀ c_f`; online, Clarabel solves the **dual** QP, whose
+//! Hessian `K D⁻¹ Kᵀ` is data-only and has one row per constraint (≈300 at
+//! the paper's size, against ≈475 free coordinates and a dense KKT system in
+//! the primal); the primal optimum is recovered as `z = −D⁻¹(q + Kᵀ ν)`.
+//! Strong duality holds for this convex QP, so this too is exact.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT,
-    SolverStatus as ClarabelStatus, SupportedConeT, ZeroConeT,
+    SolverStatus as ClarabelStatus, SupportedConeT,
 };
 use nalgebra::DMatrix;
 
@@ -224,15 +232,18 @@ pub struct Model {
     pivots: Vec<usize>,
     /// Coordinates fixed by the known rows.
     known_rank: usize,
-    /// The Hessian over the free coordinates is `V D Vᵀ`; the QP is solved
-    /// in `z = Vᵀ c_f`, where it is diagonal (`D`, CSC) and the KKT system
-    /// factors several times faster.
-    hessian: CscMatrix<f64>,
+    /// The Hessian over the free coordinates is `V D Vᵀ`; in `z = Vᵀ c_f`
+    /// it is diagonal: `D`.
+    eigenvalues: Vec<f64>,
     /// V (free × free).
     basis: DMatrix<f64>,
-    /// The constraint matrix in z (row sums of the first step, then −u_f,
-    /// then −y_f), CSC; data-only.
-    constraints: CscMatrix<f64>,
+    /// K, the constraint matrix in z (row sums of the first step, then
+    /// −u_f, then −y_f); data-only.
+    constraints: DMatrix<f64>,
+    /// Upper triangle of the dual Hessian `K D⁻¹ Kᵀ` (CSC); data-only.
+    dual_hessian: CscMatrix<f64>,
+    /// `−I` on the inequality multipliers (they are ≥ 0), CSC.
+    dual_bounds: CscMatrix<f64>,
     /// Columns of the data's Hankel matrix.
     pub columns: usize,
 }
@@ -381,13 +392,6 @@ impl Model {
                 eigen.eigenvalues.iter().copied().collect(),
             )
         };
-        let hessian = CscMatrix::new_from_triplets(
-            free,
-            free,
-            (0..free).collect(),
-            (0..free).collect(),
-            eigenvalues,
-        );
         // Constraint rows over c_f, then times V.
         let mut rows_cf = Vec::new();
         for i in 0..r {
@@ -412,7 +416,21 @@ impl Model {
             );
         }
         let a_cf = DMatrix::from_fn(rows_cf.len(), free, |i, j| rows_cf[i][j]);
-        let constraints = dense_csc(&(&a_cf * &basis));
+        let constraints = &a_cf * &basis;
+        // The dual QP: its Hessian K D⁻¹ Kᵀ is small (constraints × constraints).
+        let scaled = DMatrix::from_fn(constraints.nrows(), free, |i, j| {
+            constraints[(i, j)] / eigenvalues[j]
+        });
+        let dual_hessian = upper_csc(&(&scaled * constraints.transpose()));
+        let n_c = constraints.nrows();
+        let inequalities = n_c - r;
+        let dual_bounds = CscMatrix::new_from_triplets(
+            inequalities,
+            n_c,
+            (0..inequalities).collect(),
+            (r..n_c).collect(),
+            vec![-1.0; inequalities],
+        );
         Ok(Self {
             dims,
             weights,
@@ -421,9 +439,11 @@ impl Model {
             rank,
             pivots,
             known_rank,
-            hessian,
+            eigenvalues,
             basis,
             constraints,
+            dual_hessian,
+            dual_bounds,
             columns,
         })
     }
@@ -539,7 +559,7 @@ impl Model {
         }
         // Constraints: first-step row sums (zero cone), u ≥ 0 and y ≥ 0;
         // their matrix is data-only, only the right-hand side is new.
-        let mut rhs = Vec::with_capacity(self.constraints.m);
+        let mut rhs = Vec::with_capacity(self.constraints.nrows());
         for i in 0..r {
             let fixed_sum: f64 = (0..r).map(|j| split(self.blocks.uf.0 + i * r + j).0).sum();
             rhs.push(online.empty[i] - fixed_sum);
@@ -552,10 +572,25 @@ impl Model {
         let q_z: Vec<f64> = (0..free)
             .map(|k| (0..free).map(|x| self.basis[(x, k)] * q[x]).sum())
             .collect();
-        let cones: Vec<SupportedConeT<f64>> = vec![
-            ZeroConeT(equalities),
-            NonnegativeConeT(rhs.len() - equalities),
-        ];
+        // Solved through its dual, exact for this convex QP (strong
+        // duality) and much smaller: with ν = (μ, λ), λ ≥ 0,
+        //   min ½ νᵀ K D⁻¹ Kᵀ ν + (K D⁻¹ q + b)ᵀ ν,   z = −D⁻¹ (q + Kᵀ ν),
+        // and the primal optimum is minus the dual one, less ½ qᵀ D⁻¹ q.
+        let n_c = rhs.len();
+        let q_scaled: Vec<f64> = q_z
+            .iter()
+            .zip(&self.eigenvalues)
+            .map(|(q, d)| q / d)
+            .collect();
+        let dual_linear: Vec<f64> = (0..n_c)
+            .map(|i| {
+                (0..free)
+                    .map(|k| self.constraints[(i, k)] * q_scaled[k])
+                    .sum::<f64>()
+                    + rhs[i]
+            })
+            .collect();
+        let cones: Vec<SupportedConeT<f64>> = vec![NonnegativeConeT(n_c - equalities)];
         let Ok(settings) = DefaultSettingsBuilder::default()
             .verbose(false)
             .time_limit(time_limit_s)
@@ -563,11 +598,12 @@ impl Model {
         else {
             return Plan::stay(r, Status::Failed);
         };
+        let zeros = vec![0.0; n_c - equalities];
         let Ok(mut solver) = DefaultSolver::new(
-            &self.hessian,
-            &q_z,
-            &self.constraints,
-            &rhs,
+            &self.dual_hessian,
+            &dual_linear,
+            &self.dual_bounds,
+            &zeros,
             &cones,
             settings,
         ) else {
@@ -577,6 +613,7 @@ impl Model {
         let status = match solver.solution.status {
             ClarabelStatus::Solved => Status::Solved,
             ClarabelStatus::AlmostSolved => Status::AlmostSolved,
+            // An unbounded dual is an infeasible primal.
             ClarabelStatus::PrimalInfeasible
             | ClarabelStatus::DualInfeasible
             | ClarabelStatus::AlmostPrimalInfeasible
@@ -587,7 +624,18 @@ impl Model {
         if !status.is_usable() {
             return Plan::stay(r, status);
         }
-        let z = &solver.solution.x;
+        let nu = &solver.solution.x;
+        let z: Vec<f64> = (0..free)
+            .map(|k| {
+                -(q_z[k]
+                    + (0..n_c)
+                        .map(|i| self.constraints[(i, k)] * nu[i])
+                        .sum::<f64>())
+                    / self.eigenvalues[k]
+            })
+            .collect();
+        let quadratic: f64 = q_z.iter().zip(&q_scaled).map(|(q, s)| q * s).sum();
+        let primal_value = -(solver.solution.obj_val + 0.5 * quadratic);
         let cf: Vec<f64> = (0..free)
             .map(|x| (0..free).map(|k| self.basis[(x, k)] * z[k]).sum())
             .collect();
@@ -609,7 +657,7 @@ impl Model {
                     .collect()
             })
             .collect();
-        let objective = solver.solution.obj_val + constant;
+        let objective = primal_value + constant;
         if !objective.is_finite() || optimum.iter().flatten().any(|x| !x.is_finite()) {
             return Plan::stay(r, Status::Failed);
         }
@@ -650,11 +698,12 @@ pub fn ratios(optimum: &[Vec<f64>], r: usize) -> Vec<f64> {
     theta
 }
 
-/// A dense matrix as CSC (zeros dropped).
-fn dense_csc(m: &DMatrix<f64>) -> CscMatrix<f64> {
+/// The upper triangle of a dense symmetric matrix, as CSC.
+fn upper_csc(m: &DMatrix<f64>) -> CscMatrix<f64> {
+    let n = m.nrows();
     let (mut rows, mut cols, mut vals) = (Vec::new(), Vec::new(), Vec::new());
-    for j in 0..m.ncols() {
-        for i in 0..m.nrows() {
+    for j in 0..n {
+        for i in 0..=j {
             let v = m[(i, j)];
             if v != 0.0 {
                 rows.push(i);
@@ -663,5 +712,5 @@ fn dense_csc(m: &DMatrix<f64>) -> CscMatrix<f64> {
             }
         }
     }
-    CscMatrix::new_from_triplets(m.nrows(), m.ncols(), rows, cols, vals)
+    CscMatrix::new_from_triplets(n, n, rows, cols, vals)
 }
