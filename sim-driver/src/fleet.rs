@@ -52,6 +52,8 @@ pub struct FleetConfig {
     pub end_s: f64,
     /// Longest wait for the expected nodes' liveliness tokens at start.
     pub startup_timeout: Duration,
+    /// An upper-layer node must be running too (its token is awaited).
+    pub expect_planner: bool,
 }
 
 /// Why a fleet run stopped early.
@@ -86,6 +88,14 @@ pub enum FleetError {
     NotRunning {
         /// The regions missing.
         missing: Vec<u32>,
+        /// The liveliness key pattern.
+        pattern: String,
+        /// The wait.
+        timeout: Duration,
+    },
+    /// The upper-layer node never declared its liveliness token.
+    #[error("the upper-layer node is not running: no liveliness token on {pattern} after {timeout:?}")]
+    PlannerNotRunning {
         /// The liveliness key pattern.
         pattern: String,
         /// The wait.
@@ -285,6 +295,22 @@ async fn wait_for_nodes(
     config: &FleetConfig,
     shutdown: &mut Shutdown,
 ) -> Result<(), FleetError> {
+    if config.expect_planner {
+        let pattern = keys.all_alive(Role::Deepc);
+        let start = Instant::now();
+        while amod_bus::alive_now(session, &pattern).await?.is_empty() {
+            if start.elapsed() >= config.startup_timeout {
+                return Err(FleetError::PlannerNotRunning {
+                    pattern,
+                    timeout: config.startup_timeout,
+                });
+            }
+            tokio::select! {
+                _ = tokio::time::sleep(Duration::from_millis(50)) => {}
+                _ = shutdown.wait() => return Err(FleetError::Interrupted { sim_time_s: 0.0 }),
+            }
+        }
+    }
     if config.expected_regions.is_empty() {
         return Ok(());
     }

@@ -9,6 +9,7 @@ use std::sync::Arc;
 use amod_bus::{Session, Shutdown};
 use amod_city::City;
 use amod_coverage::{NodeConfig, NodeError, NodeStats};
+use amod_deepc::{PlannerConfig, PlannerError, PlannerOutput};
 use tokio::task::JoinHandle;
 
 use crate::run::Policy;
@@ -17,18 +18,38 @@ use crate::run::Policy;
 #[derive(Debug, Default)]
 pub struct Embedded {
     region_nodes: Vec<JoinHandle<Result<NodeStats, NodeError>>>,
+    planner: Option<JoinHandle<Result<PlannerOutput, PlannerError>>>,
+}
+
+/// Why an embedded node failed.
+#[derive(Debug, thiserror::Error)]
+pub enum EmbeddedError {
+    /// A region node.
+    #[error(transparent)]
+    Region(#[from] NodeError),
+    /// The upper-layer node.
+    #[error(transparent)]
+    Planner(#[from] PlannerError),
 }
 
 impl Embedded {
     /// Waits for every node to stop (after the shutdown signal); returns the
     /// first error, if any.
-    pub async fn join(self) -> Result<(), NodeError> {
+    /// The upper-layer node's record is returned when there is one.
+    pub async fn join(self) -> Result<Option<PlannerOutput>, EmbeddedError> {
         for handle in self.region_nodes {
             if let Ok(Err(e)) = handle.await {
-                return Err(e);
+                return Err(e.into());
             }
         }
-        Ok(())
+        match self.planner {
+            Some(handle) => match handle.await {
+                Ok(Ok(output)) => Ok(Some(output)),
+                Ok(Err(e)) => Err(e.into()),
+                Err(_) => Ok(None),
+            },
+            None => Ok(None),
+        }
     }
 }
 
@@ -42,6 +63,7 @@ pub fn region_node_config(
     let (coverage, expect_plan) = match policy {
         Policy::None | Policy::Lp => return None,
         Policy::Lower => (true, false),
+        Policy::Random => (true, true),
         Policy::Upper => (false, true),
         Policy::UpperLower => (true, true),
     };
@@ -72,6 +94,15 @@ pub fn spawn(
                 shutdown.clone(),
             )));
         }
+    }
+    if policy.has_planner() && policy == Policy::Random {
+        let config = PlannerConfig {
+            fleet: fleet.to_owned(),
+            regions: city.partition.count(),
+            scenario: city.scenario.name.clone(),
+            step_s: city.scenario.upper.step_s,
+        };
+        embedded.planner = Some(tokio::spawn(amod_deepc::run(session.clone(), config, shutdown.clone())));
     }
     embedded
 }

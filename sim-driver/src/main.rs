@@ -32,6 +32,9 @@ enum Command {
     Network(NetworkArgs),
     /// Simulate a scenario under a policy, over Zenoh, and report the metrics.
     Run(RunArgs),
+    /// Collect data for the upper layer: run the fleet with coverage control
+    /// and random transfer ratios every upper step, and record (u, w, y, e).
+    Collect(CollectArgs),
     /// Measure the simulator's speed (release build recommended).
     Bench(bench::BenchArgs),
 }
@@ -106,6 +109,92 @@ struct RunArgs {
     /// nodes are external processes reached through the given endpoints.
     #[command(flatten)]
     zenoh: ZenohArgs,
+}
+
+#[derive(Debug, clap::Args)]
+struct CollectArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    /// Upper steps to record (the scenario's upper.t_d by default).
+    #[arg(long)]
+    steps: Option<usize>,
+    /// Seed of the fleet, the requests and the random ratios.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// The data file to write (JSON, see docs/deepc.md).
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+    /// State dimension n assumed by the excitation check (depth T_ini + N + n).
+    #[arg(long, default_value_t = 5)]
+    state_dim: usize,
+}
+
+async fn collect(args: &CollectArgs) -> anyhow::Result<()> {
+    let mut scenario = Scenario::read(&args.scenario.scenario)?;
+    let steps = args.steps.unwrap_or(scenario.upper.t_d);
+    if steps == 0 {
+        anyhow::bail!("--steps must be at least 1");
+    }
+    // One more step than recorded: the first step has no plan.
+    let step_s = scenario.upper.step_s;
+    scenario.time.warmup_s = 0.0;
+    scenario.time.window_s = (steps + 1) as f64 * step_s;
+    let city = Arc::new(
+        City::load(&scenario, args.scenario.data_dir.as_deref())
+            .with_context(|| format!("cannot load the city of {}", args.scenario.scenario.display()))?,
+    );
+    let settings = RunSettings {
+        policy: Policy::Random,
+        seed: args.seed,
+        vehicles: scenario.fleet.vehicles,
+        mode: ClockMode::Lockstep {
+            answer_timeout: Duration::from_secs(30),
+        },
+        fleet: format!("collect-{}", std::process::id()),
+        startup_timeout: Duration::from_secs(30),
+    };
+    let session = ZenohArgs::default().open().await?;
+    let (trigger, shutdown) = Shutdown::new();
+    amod_bus::trigger_on_signals(trigger.clone());
+    let embedded = sim_driver::launch::spawn(&session, &city, settings.policy, &settings.fleet, &shutdown);
+    let (mut sim, mut config, _) = sim_driver::run::prepare(&city, &settings);
+    config.control_from_s = 0.0;
+    config.end_s = scenario.time.window_s + 1.0;
+    let mut progress = progress_printer(format!("collect {steps} steps"));
+    let started = std::time::Instant::now();
+    let result = sim_driver::fleet::run(&session, &mut sim, &config, shutdown, &mut progress).await;
+    trigger.trigger();
+    let output = embedded.join().await?;
+    let _ = session.close().await;
+    result?;
+    let wall = started.elapsed().as_secs_f64();
+    let Some(mut output) = output else {
+        anyhow::bail!("the random planner left no record");
+    };
+    output.data.steps.truncate(steps);
+    output.data.write(&args.out)?;
+    let samples = output.data.samples();
+    let r = city.partition.count();
+    let depth = scenario.upper.t_ini + scenario.upper.horizon + args.state_dim;
+    let (rank, rows) = match amod_deepc_core::input_hankel(&samples, r, depth) {
+        Some(h) => (amod_deepc_core::rank(&h), h.nrows()),
+        None => (0, depth * (r * r + 2 * r - 1)),
+    };
+    println!(
+        "collected {} steps ({} simulated hours) in {wall:.1} s into {}",
+        samples.len(),
+        samples.len() as f64 * step_s / 3600.0,
+        args.out.display()
+    );
+    println!(
+        "Hankel matrix of col(u, w) (w without its redundant last destination entry), depth T_ini + N + n = {depth}: rank {rank} of {rows} rows"
+    );
+    if rank < rows {
+        eprintln!(
+            "warning: the data is not persistently exciting of order {depth}: rank {rank} < {rows}; collect more steps or vary the ratios more"
+        );
+    }
+    Ok(())
 }
 
 fn network(args: &NetworkArgs) -> anyhow::Result<()> {
@@ -248,6 +337,7 @@ fn main() -> ExitCode {
         match &cli.command {
             Command::Network(args) => network(args),
             Command::Run(args) => run(args).await,
+            Command::Collect(args) => collect(args).await,
             Command::Bench(args) => bench::run(args).await,
         }
     });

@@ -35,6 +35,11 @@ pub enum Policy {
     #[value(name = "lp")]
     #[serde(rename = "lp")]
     Lp,
+    /// The data-collection policy: random transfer ratios every upper step
+    /// (mostly staying) and coverage control.
+    #[value(name = "random")]
+    #[serde(rename = "random")]
+    Random,
 }
 
 impl Policy {
@@ -46,20 +51,28 @@ impl Policy {
             Policy::Upper => "upper",
             Policy::UpperLower => "upper+lower",
             Policy::Lp => "lp",
+            Policy::Random => "random",
         }
     }
 
     /// Whether this build can run it.
     pub fn is_available(self) -> bool {
-        matches!(self, Policy::None | Policy::Lower)
+        matches!(self, Policy::None | Policy::Lower | Policy::Random)
     }
 
     /// Region nodes whose answers the fleet waits for at every tick.
     pub fn expected_regions(self, regions: usize) -> Vec<u32> {
         match self {
             Policy::None | Policy::Lp => Vec::new(),
-            Policy::Lower | Policy::Upper | Policy::UpperLower => (0..regions as u32).collect(),
+            Policy::Lower | Policy::Upper | Policy::UpperLower | Policy::Random => {
+                (0..regions as u32).collect()
+            }
         }
+    }
+
+    /// Whether an upper-layer node plans every upper step.
+    pub fn has_planner(self) -> bool {
+        matches!(self, Policy::Upper | Policy::UpperLower | Policy::Random)
     }
 }
 
@@ -153,7 +166,7 @@ pub struct RunReport {
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
     /// The policy is not in this build yet.
-    #[error("policy `{0}` is not available yet (`none` and `lower` are); see the project's issues")]
+    #[error("policy `{0}` is not available yet (`none`, `lower` and `random` are); see the project's issues")]
     Unavailable(&'static str),
     /// The fleet node failed.
     #[error(transparent)]
@@ -186,6 +199,7 @@ pub fn prepare(city: &Arc<City>, settings: &RunSettings) -> (Simulator, FleetCon
         control_from_s: city.scenario.window().0,
         end_s: end,
         startup_timeout: settings.startup_timeout,
+        expect_planner: settings.policy.has_planner(),
     };
     (sim, config, offered_load)
 }

@@ -219,6 +219,64 @@ fn fill(
 /// Relative size below which a row adds no coordinate (exactly dependent).
 pub const DEPENDENT_TOLERANCE: f64 = 1e-10;
 
+/// Rank of a matrix, by the Cholesky factorization of its Gram matrix in
+/// row order ([`DEPENDENT_TOLERANCE`]): the number of rows that are not
+/// combinations of earlier ones.
+pub fn rank(matrix: &DMatrix<f64>) -> usize {
+    let gram = matrix * matrix.transpose();
+    ordered_cholesky(&gram).1.len()
+}
+
+/// Cholesky of a positive semi-definite matrix in row order: returns the
+/// row-major factor (`n × n`, only the first `pivots.len()` columns used)
+/// and the rows that introduced a coordinate.
+fn ordered_cholesky(gram: &DMatrix<f64>) -> (Vec<f64>, Vec<usize>) {
+    let rows = gram.nrows();
+    let scale = (0..rows).map(|i| gram[(i, i)]).fold(0.0, f64::max).max(1e-300);
+    let mut l = vec![0.0; rows * rows];
+    let mut pivots: Vec<usize> = Vec::new();
+    for i in 0..rows {
+        for (k, &p) in pivots.iter().enumerate() {
+            let dot: f64 = (0..k).map(|t| l[i * rows + t] * l[p * rows + t]).sum();
+            l[i * rows + k] = (gram[(i, p)] - dot) / l[p * rows + k];
+        }
+        let k = pivots.len();
+        let residual = gram[(i, i)] - (0..k).map(|t| l[i * rows + t].powi(2)).sum::<f64>();
+        if residual > DEPENDENT_TOLERANCE * scale {
+            l[i * rows + k] = residual.sqrt();
+            pivots.push(i);
+        }
+    }
+    (l, pivots)
+}
+
+/// The Hankel matrix of `col(u, w̃)` of depth `depth` (rows: the depth's
+/// steps, each `R² + 2R − 1` entries), for the persistent-excitation check.
+pub fn input_hankel(data: &[Sample], regions: usize, depth: usize) -> Option<DMatrix<f64>> {
+    let per_step = regions * regions + 2 * regions - 1;
+    if data.len() < depth || depth == 0 {
+        return None;
+    }
+    let cols = data.len() - depth + 1;
+    let series: Vec<Vec<f64>> = data
+        .iter()
+        .map(|s| {
+            let mut v = s.u.clone();
+            v.extend(s.w_reduced());
+            v
+        })
+        .collect();
+    if series.iter().any(|v| v.len() != per_step) {
+        return None;
+    }
+    let refs: Vec<&[f64]> = series.iter().map(Vec::as_slice).collect();
+    let mut h = DMatrix::zeros(per_step * depth, cols);
+    for j in 0..cols {
+        fill(&mut h, 0, j, &refs, 0, depth);
+    }
+    Some(h)
+}
+
 /// The offline part: the factor L and the data-only Hessian.
 #[derive(Debug, Clone)]
 pub struct Model {
@@ -335,26 +393,7 @@ impl Model {
         let columns = h.ncols();
         let gram = &h * h.transpose();
         let rows = blocks.rows();
-        let scale = (0..rows)
-            .map(|i| gram[(i, i)])
-            .fold(0.0, f64::max)
-            .max(1e-300);
-        // Cholesky of the Gram matrix in row order; dependent rows get no
-        // coordinate of their own.
-        let mut l = vec![0.0; rows * rows];
-        let mut pivots: Vec<usize> = Vec::new();
-        for i in 0..rows {
-            for (k, &p) in pivots.iter().enumerate() {
-                let dot: f64 = (0..k).map(|t| l[i * rows + t] * l[p * rows + t]).sum();
-                l[i * rows + k] = (gram[(i, p)] - dot) / l[p * rows + k];
-            }
-            let k = pivots.len();
-            let residual = gram[(i, i)] - (0..k).map(|t| l[i * rows + t].powi(2)).sum::<f64>();
-            if residual > DEPENDENT_TOLERANCE * scale {
-                l[i * rows + k] = residual.sqrt();
-                pivots.push(i);
-            }
-        }
+        let (l, pivots) = ordered_cholesky(&gram);
         let rank = pivots.len();
         // Compact to rows × rank.
         let mut compact = vec![0.0; rows * rank];
