@@ -94,7 +94,9 @@ pub enum FleetError {
         timeout: Duration,
     },
     /// The upper-layer node never declared its liveliness token.
-    #[error("the upper-layer node is not running: no liveliness token on {pattern} after {timeout:?}")]
+    #[error(
+        "the upper-layer node is not running: no liveliness token on {pattern} after {timeout:?}"
+    )]
     PlannerNotRunning {
         /// The liveliness key pattern.
         pattern: String,

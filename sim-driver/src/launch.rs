@@ -102,7 +102,11 @@ pub fn spawn(
             scenario: city.scenario.name.clone(),
             step_s: city.scenario.upper.step_s,
         };
-        embedded.planner = Some(tokio::spawn(amod_deepc::run(session.clone(), config, shutdown.clone())));
+        embedded.planner = Some(tokio::spawn(amod_deepc::run(
+            session.clone(),
+            config,
+            shutdown.clone(),
+        )));
     }
     embedded
 }

@@ -2,6 +2,7 @@
 //! node (bus adapter), runs of a scenario under a policy, reports, and a
 //! stand-in region node for tests and benchmarks.
 
+pub mod collect;
 pub mod fleet;
 pub mod launch;
 pub mod network_report;

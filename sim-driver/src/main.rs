@@ -135,45 +135,26 @@ async fn collect(args: &CollectArgs) -> anyhow::Result<()> {
     if steps == 0 {
         anyhow::bail!("--steps must be at least 1");
     }
-    // One more step than recorded: the first step has no plan.
     let step_s = scenario.upper.step_s;
-    scenario.time.warmup_s = 0.0;
-    scenario.time.window_s = (steps + 1) as f64 * step_s;
+    sim_driver::collect::frame(&mut scenario, steps);
     let city = Arc::new(
-        City::load(&scenario, args.scenario.data_dir.as_deref())
-            .with_context(|| format!("cannot load the city of {}", args.scenario.scenario.display()))?,
+        City::load(&scenario, args.scenario.data_dir.as_deref()).with_context(|| {
+            format!(
+                "cannot load the city of {}",
+                args.scenario.scenario.display()
+            )
+        })?,
     );
-    let settings = RunSettings {
-        policy: Policy::Random,
-        seed: args.seed,
-        vehicles: scenario.fleet.vehicles,
-        mode: ClockMode::Lockstep {
-            answer_timeout: Duration::from_secs(30),
-        },
-        fleet: format!("collect-{}", std::process::id()),
-        startup_timeout: Duration::from_secs(30),
-    };
-    let session = ZenohArgs::default().open().await?;
     let (trigger, shutdown) = Shutdown::new();
-    amod_bus::trigger_on_signals(trigger.clone());
-    let embedded = sim_driver::launch::spawn(&session, &city, settings.policy, &settings.fleet, &shutdown);
-    let (mut sim, mut config, _) = sim_driver::run::prepare(&city, &settings);
-    config.control_from_s = 0.0;
-    config.end_s = scenario.time.window_s + 1.0;
+    amod_bus::trigger_on_signals(trigger);
     let mut progress = progress_printer(format!("collect {steps} steps"));
     let started = std::time::Instant::now();
-    let result = sim_driver::fleet::run(&session, &mut sim, &config, shutdown, &mut progress).await;
-    trigger.trigger();
-    let output = embedded.join().await?;
-    let _ = session.close().await;
-    result?;
+    let data =
+        sim_driver::collect::collect(city.clone(), args.seed, steps, shutdown, &mut progress)
+            .await?;
     let wall = started.elapsed().as_secs_f64();
-    let Some(mut output) = output else {
-        anyhow::bail!("the random planner left no record");
-    };
-    output.data.steps.truncate(steps);
-    output.data.write(&args.out)?;
-    let samples = output.data.samples();
+    data.write(&args.out)?;
+    let samples = data.samples();
     let r = city.partition.count();
     let depth = scenario.upper.t_ini + scenario.upper.horizon + args.state_dim;
     let (rank, rows) = match amod_deepc_core::input_hankel(&samples, r, depth) {

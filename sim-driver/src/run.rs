@@ -166,7 +166,9 @@ pub struct RunReport {
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
     /// The policy is not in this build yet.
-    #[error("policy `{0}` is not available yet (`none`, `lower` and `random` are); see the project's issues")]
+    #[error(
+        "policy `{0}` is not available yet (`none`, `lower` and `random` are); see the project's issues"
+    )]
     Unavailable(&'static str),
     /// The fleet node failed.
     #[error(transparent)]

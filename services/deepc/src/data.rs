@@ -130,8 +130,14 @@ impl CollectedData {
     /// Reads a file, refusing other formats and versions.
     pub fn read(path: &Path) -> Result<Self, DataError> {
         let name = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|cause| DataError::Io { path: name.clone(), cause })?;
-        let data: CollectedData = serde_json::from_str(&text).map_err(|cause| DataError::Json { path: name.clone(), cause })?;
+        let text = std::fs::read_to_string(path).map_err(|cause| DataError::Io {
+            path: name.clone(),
+            cause,
+        })?;
+        let data: CollectedData = serde_json::from_str(&text).map_err(|cause| DataError::Json {
+            path: name.clone(),
+            cause,
+        })?;
         if data.format != FORMAT || data.version != VERSION {
             return Err(DataError::Version {
                 path: name,

@@ -67,8 +67,14 @@ pub struct PlannerOutput {
 pub fn random_ratios(rng: &mut impl Rng, regions: usize) -> Vec<f64> {
     let mut theta = vec![0.0; regions * regions];
     for i in 0..regions {
-        let leaving: f64 = if regions > 1 { rng.random_range(0.0..RANDOM_MAX_LEAVING) } else { 0.0 };
-        let weights: Vec<f64> = (0..regions).map(|j| if j == i { 0.0 } else { Exp1.sample(rng) }).collect();
+        let leaving: f64 = if regions > 1 {
+            rng.random_range(0.0..RANDOM_MAX_LEAVING)
+        } else {
+            0.0
+        };
+        let weights: Vec<f64> = (0..regions)
+            .map(|j| if j == i { 0.0 } else { Exp1.sample(rng) })
+            .collect();
         let total: f64 = weights.iter().sum();
         for j in 0..regions {
             theta[i * regions + j] = if j == i {
@@ -87,12 +93,18 @@ pub fn random_ratios(rng: &mut impl Rng, regions: usize) -> Vec<f64> {
 }
 
 /// Runs the node (random mode) until `shutdown`; returns what it recorded.
-pub async fn run(session: Session, config: PlannerConfig, mut shutdown: Shutdown) -> Result<PlannerOutput, PlannerError> {
+pub async fn run(
+    session: Session,
+    config: PlannerConfig,
+    mut shutdown: Shutdown,
+) -> Result<PlannerOutput, PlannerError> {
     let keys = Keys::new(&config.fleet)?;
     let r = config.regions;
     let rejections = Rejections::default();
-    let mut reports: Subscription<RegionReport> = Subscription::new(&session, &keys.all_region_reports(), rejections.clone()).await?;
-    let mut clock: Subscription<Tick> = Subscription::new(&session, &keys.clock(), rejections.clone()).await?;
+    let mut reports: Subscription<RegionReport> =
+        Subscription::new(&session, &keys.all_region_reports(), rejections.clone()).await?;
+    let mut clock: Subscription<Tick> =
+        Subscription::new(&session, &keys.clock(), rejections.clone()).await?;
     let plans = Publisher::new(&session, keys.plan()).await?;
     let _token = amod_bus::declare_alive(&session, keys.alive(Role::Deepc, "0")).await?;
     let mut seed = 0u64;
@@ -132,7 +144,9 @@ pub async fn run(session: Session, config: PlannerConfig, mut shutdown: Shutdown
             }
             let reports_k = by_step.remove(&step).unwrap_or_default();
             done = step;
-            let column = |f: fn(&RegionReport) -> u32| -> Vec<f64> { reports_k.values().map(|x| f(x) as f64).collect() };
+            let column = |f: fn(&RegionReport) -> u32| -> Vec<f64> {
+                reports_k.values().map(|x| f(x) as f64).collect()
+            };
             let e = column(|x| x.empty_vehicles);
             if let Some((u, e_used)) = chosen.remove(&step) {
                 output.data.steps.push(Step {

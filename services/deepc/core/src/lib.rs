@@ -232,7 +232,10 @@ pub fn rank(matrix: &DMatrix<f64>) -> usize {
 /// and the rows that introduced a coordinate.
 fn ordered_cholesky(gram: &DMatrix<f64>) -> (Vec<f64>, Vec<usize>) {
     let rows = gram.nrows();
-    let scale = (0..rows).map(|i| gram[(i, i)]).fold(0.0, f64::max).max(1e-300);
+    let scale = (0..rows)
+        .map(|i| gram[(i, i)])
+        .fold(0.0, f64::max)
+        .max(1e-300);
     let mut l = vec![0.0; rows * rows];
     let mut pivots: Vec<usize> = Vec::new();
     for i in 0..rows {
