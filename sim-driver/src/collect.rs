@@ -7,7 +7,9 @@ use std::time::Duration;
 
 use amod_bus::{Shutdown, ZenohArgs};
 use amod_city::{City, Scenario};
+use amod_deepc::DeepcSettings;
 use amod_deepc::data::CollectedData;
+use amod_deepc_core::{Dims, Model, Weights};
 
 use crate::fleet::{self, ClockMode, FleetError, Progress};
 use crate::launch::{self, EmbeddedError};
@@ -62,6 +64,7 @@ pub async fn collect(
         &city,
         settings.policy,
         &settings.fleet,
+        None,
         &nodes_stop,
     );
     let (mut sim, mut config, _) = runs::prepare(&city, &settings);
@@ -75,4 +78,115 @@ pub async fn collect(
     let mut data = output?.ok_or(CollectError::NoRecord)?.data;
     data.steps.truncate(steps);
     Ok(data)
+}
+
+/// Seed of the data collection (the same data serves every run's seed).
+pub const COLLECTION_SEED: u64 = 1_000_003;
+
+/// Where collected data is cached: `AMOD_CACHE_DIR`, else `~/.cache/amod`.
+pub fn cache_dir() -> std::path::PathBuf {
+    match std::env::var_os("AMOD_CACHE_DIR") {
+        Some(dir) => dir.into(),
+        None => std::env::var_os("HOME")
+            .map_or_else(std::env::temp_dir, std::path::PathBuf::from)
+            .join(".cache/amod"),
+    }
+}
+
+/// The cache file of the data a scenario needs: keyed by everything the
+/// collection depends on (the whole scenario with its collection time frame,
+/// the number of steps, the seed and the format version).
+pub fn cache_path(scenario: &Scenario, steps: usize) -> std::path::PathBuf {
+    let mut framed = scenario.clone();
+    frame(&mut framed, steps);
+    let key = format!(
+        "{framed:?}|{steps}|{COLLECTION_SEED}|v{}",
+        amod_deepc::data::VERSION
+    );
+    let hash = key.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    });
+    cache_dir().join(format!("deepc-{}-{hash:016x}.json", scenario.name))
+}
+
+/// The collected data for `scenario` (`upper.t_d` steps): from the cache,
+/// or collected now (and cached).
+pub async fn cached_or_collect(
+    scenario: &Scenario,
+    data_dir: Option<&std::path::Path>,
+    shutdown: Shutdown,
+    progress: Progress<'_>,
+) -> Result<CollectedData, CacheError> {
+    let steps = scenario.upper.t_d;
+    let path = cache_path(scenario, steps);
+    if let Ok(data) = CollectedData::read(&path) {
+        if data.steps.len() == steps {
+            tracing::info!(path = %path.display(), "using cached collected data");
+            return Ok(data);
+        }
+    }
+    let mut framed = scenario.clone();
+    frame(&mut framed, steps);
+    let city = Arc::new(City::load(&framed, data_dir)?);
+    let data = collect(city, COLLECTION_SEED, steps, shutdown, progress).await?;
+    if let Some(dir) = path.parent() {
+        let _ = std::fs::create_dir_all(dir);
+    }
+    if let Err(e) = data.write(&path) {
+        tracing::warn!(error = %e, "cannot cache the collected data");
+    }
+    Ok(data)
+}
+
+/// Why collected data could not be had.
+#[derive(Debug, thiserror::Error)]
+pub enum CacheError {
+    /// Loading the city.
+    #[error(transparent)]
+    City(#[from] amod_city::CityError),
+    /// Collecting.
+    #[error(transparent)]
+    Collect(#[from] CollectError),
+    /// Building the model.
+    #[error(transparent)]
+    Model(#[from] amod_deepc_core::DeepcError),
+}
+
+/// The DeePC settings of a city's scenario from collected data: Q = Φ^O
+/// (or `upper.q`), R = the measured L^IJ (or `upper.r_km`), the scenario's
+/// α, λ_g, λ_y, T_ini and N.
+pub fn deepc_settings(
+    city: &City,
+    data: &CollectedData,
+    alpha: f64,
+) -> Result<DeepcSettings, CacheError> {
+    let u = &city.scenario.upper;
+    let r = city.partition.count();
+    let weights = Weights {
+        alpha,
+        q: u.q
+            .clone()
+            .unwrap_or_else(|| city.scenario.regions.phi_o.clone()),
+        r: u.r_km
+            .clone()
+            .unwrap_or_else(|| city.transfer_km.clone())
+            .into_iter()
+            .flatten()
+            .collect(),
+        lambda_g: u.lambda_g,
+        lambda_y: u.lambda_y,
+    };
+    let dims = Dims {
+        regions: r,
+        t_ini: u.t_ini,
+        horizon: u.horizon,
+    };
+    let model = Model::new(&data.samples(), dims, weights)?;
+    Ok(DeepcSettings {
+        model: Arc::new(model),
+        t_ini: u.t_ini,
+        horizon: u.horizon,
+        time_limit_s: 5.0,
+        window_file: None,
+    })
 }

@@ -197,6 +197,35 @@ pub fn snapshots(sim: &Simulator, tick_seq: u64) -> Vec<v1::RegionVehicles> {
     out
 }
 
+/// The true request counts of upper steps `first..first + N` by origin and
+/// destination region (step k covers `[(k − 1)·T_u, k·T_u)`).
+pub fn oracle_forecast(sim: &Simulator, first: u64) -> v1::DemandForecast {
+    let city = sim.city();
+    let r = city.partition.count();
+    let n = city.scenario.upper.horizon;
+    let step_s = city.scenario.upper.step_s;
+    let start = (first - 1) as f64 * step_s;
+    let mut from = vec![0.0; n * r];
+    let mut to = vec![0.0; n * r];
+    let requests = sim.requests();
+    let begin = requests.partition_point(|q| q.issue_s < start);
+    for q in &requests[begin..] {
+        let i = ((q.issue_s - start) / step_s) as usize;
+        if i >= n {
+            break;
+        }
+        from[i * r + city.partition.region_of[q.origin as usize] as usize] += 1.0;
+        to[i * r + city.partition.region_of[q.destination as usize] as usize] += 1.0;
+    }
+    v1::DemandForecast {
+        step: first,
+        regions: r as u32,
+        horizon: n as u32,
+        requests_from: from,
+        requests_to: to,
+    }
+}
+
 /// Checks the city-level facts of a batch (its region, its vehicles, its
 /// nodes) and turns it into dense commands.
 fn city_check(sim: &Simulator, region: u32, batch: &TargetBatch) -> Result<Commands, &'static str> {
@@ -231,6 +260,7 @@ fn city_check(sim: &Simulator, region: u32, batch: &TargetBatch) -> Result<Comma
 struct Bus {
     keys: Keys,
     clock: Publisher,
+    forecast: Publisher,
     requests: Publisher,
     regions: Vec<Publisher>,
     targets: Subscription<TargetBatch>,
@@ -250,6 +280,7 @@ impl Bus {
         }
         Ok(Self {
             clock: Publisher::new(session, keys.clock()).await?,
+            forecast: Publisher::new(session, keys.forecast()).await?,
             requests: Publisher::new(session, keys.requests()).await?,
             regions: region_publishers,
             targets: Subscription::new(session, &keys.all_region_targets(), rejections.clone())
@@ -286,6 +317,13 @@ impl Bus {
                 .collect(),
         };
         self.requests.put(&events).await?;
+        if tick.upper_due {
+            // The oracle forecast (the fleet knows its own request stream),
+            // before the tick, so the planner holds it when reports arrive.
+            self.forecast
+                .put(&oracle_forecast(sim, tick.upper_step + 1))
+                .await?;
+        }
         self.clock.put(tick).await
     }
 }

@@ -9,7 +9,7 @@ use std::sync::Arc;
 use amod_bus::{Session, Shutdown};
 use amod_city::City;
 use amod_coverage::{NodeConfig, NodeError, NodeStats};
-use amod_deepc::{PlannerConfig, PlannerError, PlannerOutput};
+use amod_deepc::{DeepcSettings, PlannerConfig, PlannerError, PlannerMode, PlannerOutput};
 use tokio::task::JoinHandle;
 
 use crate::run::Policy;
@@ -76,12 +76,14 @@ pub fn region_node_config(
     })
 }
 
-/// Spawns the nodes `policy` needs on `session`.
+/// Spawns the nodes `policy` needs on `session`; `deepc` is the DeePC
+/// model for the policies that plan with it (`upper`, `upper+lower`).
 pub fn spawn(
     session: &Session,
     city: &Arc<City>,
     policy: Policy,
     fleet: &str,
+    deepc: Option<DeepcSettings>,
     shutdown: &Shutdown,
 ) -> Embedded {
     let mut embedded = Embedded::default();
@@ -95,12 +97,18 @@ pub fn spawn(
             )));
         }
     }
-    if policy.has_planner() && policy == Policy::Random {
+    let mode = match (policy, deepc) {
+        (Policy::Random, _) => Some(PlannerMode::Random),
+        (Policy::Upper | Policy::UpperLower, Some(settings)) => Some(PlannerMode::Deepc(settings)),
+        _ => None,
+    };
+    if let Some(mode) = mode {
         let config = PlannerConfig {
             fleet: fleet.to_owned(),
             regions: city.partition.count(),
             scenario: city.scenario.name.clone(),
             step_s: city.scenario.upper.step_s,
+            mode,
         };
         embedded.planner = Some(tokio::spawn(amod_deepc::run(
             session.clone(),

@@ -104,6 +104,9 @@ struct RunArgs {
     /// Deployment name: every key is under amod/<FLEET>/.
     #[arg(long, default_value = "default", value_name = "NAME")]
     fleet: String,
+    /// α of the DeePC objective (default: the scenario's upper.alpha).
+    #[arg(long)]
+    alpha: Option<f64>,
     /// Zenoh session. Without --connect/--listen/--config every node runs
     /// inside this process on one isolated session; with them, the policy's
     /// nodes are external processes reached through the given endpoints.
@@ -247,23 +250,50 @@ async fn run(args: &RunArgs) -> anyhow::Result<()> {
         fleet: args.fleet.clone(),
         startup_timeout: Duration::from_secs_f64(args.startup_timeout),
     };
-    let session = args.zenoh.open().await?;
     let (trigger, shutdown) = Shutdown::new();
     amod_bus::trigger_on_signals(trigger.clone());
+    // DeePC needs collected data: cached, or collected first.
+    let deepc =
+        if matches!(args.policy, Policy::Upper | Policy::UpperLower) && !args.zenoh.is_external() {
+            let mut progress = progress_printer("collecting data for DeePC".into());
+            let data = sim_driver::collect::cached_or_collect(
+                &city.scenario,
+                args.scenario.data_dir.as_deref(),
+                shutdown.clone(),
+                &mut progress,
+            )
+            .await?;
+            let alpha = args.alpha.unwrap_or(city.scenario.upper.alpha);
+            Some(sim_driver::collect::deepc_settings(&city, &data, alpha)?)
+        } else {
+            None
+        };
+    let session = args.zenoh.open().await?;
     // Without external endpoints the policy's nodes run here, on this session.
     let embedded = (!args.zenoh.is_external()).then(|| {
-        sim_driver::launch::spawn(&session, &city, settings.policy, &settings.fleet, &shutdown)
+        sim_driver::launch::spawn(
+            &session,
+            &city,
+            settings.policy,
+            &settings.fleet,
+            deepc.clone(),
+            &shutdown,
+        )
     });
     let mut progress =
         progress_printer(format!("{} seed {}", settings.policy.name(), settings.seed));
     let result =
         sim_driver::run::run(&session, city.clone(), &settings, shutdown, &mut progress).await;
     trigger.trigger();
-    if let Some(embedded) = embedded {
-        embedded.join().await?;
-    }
+    let planner = match embedded {
+        Some(embedded) => embedded.join().await?,
+        None => None,
+    };
     let _ = session.close().await;
-    let (report, sim) = result?;
+    let (mut report, sim) = result?;
+    if let Some(planner) = planner {
+        report.sum_u = Some(sim_driver::run::sum_u(&city, &planner.log));
+    }
     if let Some(dir) = &args.out {
         sim_driver::run::write_series(dir, &sim)
             .with_context(|| format!("cannot write the time series into {}", dir.display()))?;

@@ -57,7 +57,7 @@ impl Policy {
 
     /// Whether this build can run it.
     pub fn is_available(self) -> bool {
-        matches!(self, Policy::None | Policy::Lower | Policy::Random)
+        !matches!(self, Policy::Lp)
     }
 
     /// Region nodes whose answers the fleet waits for at every tick.
@@ -128,6 +128,9 @@ pub struct RunReport {
     pub requests_by_region: Vec<u64>,
     /// Inter-region relocations carried out (R × R).
     pub relocations: Vec<Vec<u64>>,
+    /// `Σ_k u*_k` over the window's upper steps (R × R), when an embedded
+    /// upper-layer node planned.
+    pub sum_u: Option<Vec<Vec<f64>>>,
     /// Offered load of the window's requests.
     pub offered_load: f64,
     /// Invalid messages dropped.
@@ -250,6 +253,7 @@ pub fn report(
         requests_by_region: sim.metrics().requests_by_region.clone(),
         relocations: sim.metrics().relocations.clone(),
         offered_load,
+        sum_u: None,
         rejected_messages: stats.rejected.values().sum(),
         rejected_by_reason: stats.rejected.clone(),
         stale_messages: stats.stale_messages,
@@ -307,4 +311,21 @@ pub fn write_series(dir: &Path, sim: &Simulator) -> std::io::Result<()> {
     }
     std::fs::write(dir.join("empty_by_region.csv"), empty)?;
     std::fs::write(dir.join("states.csv"), states)
+}
+
+/// `Σ_k u*_k` over the upper steps inside the evaluation window.
+pub fn sum_u(city: &City, log: &[amod_deepc::PlanRecord]) -> Vec<Vec<f64>> {
+    let r = city.partition.count();
+    let step_s = city.scenario.upper.step_s;
+    let (w0, w1) = city.scenario.window();
+    let mut sum = vec![vec![0.0; r]; r];
+    for record in log {
+        let start = (record.step - 1) as f64 * step_s;
+        if start >= w0 && start < w1 && record.optimum.len() == r * r {
+            for (k, u) in record.optimum.iter().enumerate() {
+                sum[k / r][k % r] += u;
+            }
+        }
+    }
+    sum
 }

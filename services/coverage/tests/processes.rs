@@ -82,7 +82,8 @@ async fn separate_processes_give_the_embedded_metrics() {
         Err(e) => panic!("{e}"),
     };
     let (trigger, shutdown) = Shutdown::new();
-    let embedded = sim_driver::launch::spawn(&session, &city, Policy::Lower, &fleet, &shutdown);
+    let embedded =
+        sim_driver::launch::spawn(&session, &city, Policy::Lower, &fleet, None, &shutdown);
     let result = sim_driver::run::run(
         &session,
         city.clone(),

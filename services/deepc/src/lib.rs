@@ -8,18 +8,29 @@
 //!   (floor now, θ for vehicles that become empty later) and recorded, so
 //!   the data's `u` means what the controller's `u` will mean.
 //!
-//! Every step's `(u, w, y, e)` is recorded ([`data::CollectedData`]).
+//! - **deepc** (policies `upper`, `upper+lower`): the plan for step k+1 is
+//!   the DeePC optimum (`amod-deepc-core`) from the last `T_ini` recorded
+//!   steps, the forecast for steps k+1..k+N and `e_k`; until `T_ini` steps
+//!   are recorded, or when a solve fails, the plan moves nobody.
+//!
+//! Every step's `(u, w, y, e)` is recorded ([`data::CollectedData`]); in
+//! deepc mode the rolling window is also kept in a file, so that a restarted
+//! node resumes where it stopped.
 
 pub mod data;
 
 use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::Arc;
 
 use amod_bus::{BusError, Publisher, Rejections, Session, Shutdown, Subscription};
+use amod_deepc_core::{Model, Online, Sample};
 use amod_proto::keys::Role;
-use amod_proto::v1::{self, RegionReport, Tick, TransferPlan};
+use amod_proto::v1::{self, DemandForecast, RegionReport, Tick, TransferPlan};
 use amod_proto::{KeyError, Keys};
 use rand::Rng;
 use rand_distr::{Distribution, Exp1};
+use serde::{Deserialize, Serialize};
 
 use crate::data::{CollectedData, Step};
 
@@ -37,6 +48,68 @@ pub struct PlannerConfig {
     pub scenario: String,
     /// Upper step, seconds, for the record.
     pub step_s: f64,
+    /// How plans are made.
+    pub mode: PlannerMode,
+}
+
+/// How the node makes its plans.
+#[derive(Debug, Clone)]
+pub enum PlannerMode {
+    /// Random ratios (data collection).
+    Random,
+    /// DeePC.
+    Deepc(DeepcSettings),
+}
+
+impl PartialEq for PlannerMode {
+    fn eq(&self, other: &Self) -> bool {
+        matches!(
+            (self, other),
+            (PlannerMode::Random, PlannerMode::Random)
+                | (PlannerMode::Deepc(_), PlannerMode::Deepc(_))
+        )
+    }
+}
+
+/// The DeePC mode's settings.
+#[derive(Debug, Clone)]
+pub struct DeepcSettings {
+    /// The offline model (built from collected data).
+    pub model: Arc<Model>,
+    /// T_ini.
+    pub t_ini: usize,
+    /// N.
+    pub horizon: usize,
+    /// Clarabel's time limit per solve, seconds.
+    pub time_limit_s: f64,
+    /// Where the rolling window is kept (none: in memory only).
+    pub window_file: Option<PathBuf>,
+}
+
+/// The rolling window, as saved.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Window {
+    /// Deployment it belongs to.
+    pub fleet: String,
+    /// Last upper step whose reports were taken.
+    pub last_step: u64,
+    /// The last T_ini steps, oldest first.
+    pub past: Vec<data::Step>,
+    /// u chosen for the next step, with the e it was formed from.
+    pub next_u: Option<(Vec<f64>, Vec<f64>)>,
+}
+
+/// One plan made, for the run's report.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanRecord {
+    /// The step it is for.
+    pub step: u64,
+    /// u*_k (continuous; zero when the plan moves nobody).
+    pub optimum: Vec<f64>,
+    /// Solver status.
+    pub status: v1::SolverStatus,
+    /// Solve time, µs.
+    pub solve_us: u64,
 }
 
 /// Why the node stopped.
@@ -57,6 +130,8 @@ pub struct PlannerOutput {
     pub data: CollectedData,
     /// Plans published.
     pub plans: u64,
+    /// Every plan made.
+    pub log: Vec<PlanRecord>,
     /// Refused messages by reason.
     pub rejected: BTreeMap<String, u64>,
 }
@@ -92,7 +167,43 @@ pub fn random_ratios(rng: &mut impl Rng, regions: usize) -> Vec<f64> {
     theta
 }
 
-/// Runs the node (random mode) until `shutdown`; returns what it recorded.
+fn load_window(config: &PlannerConfig) -> Window {
+    let PlannerMode::Deepc(settings) = &config.mode else {
+        return Window::default();
+    };
+    let Some(path) = &settings.window_file else {
+        return Window::default();
+    };
+    match std::fs::read_to_string(path)
+        .ok()
+        .and_then(|t| serde_json::from_str::<Window>(&t).ok())
+    {
+        Some(w) if w.fleet == config.fleet => {
+            tracing::info!(last_step = w.last_step, path = %path.display(), "resuming from the saved window");
+            w
+        }
+        _ => Window::default(),
+    }
+}
+
+fn save_window(config: &PlannerConfig, window: &Window) {
+    let PlannerMode::Deepc(settings) = &config.mode else {
+        return;
+    };
+    let Some(path) = &settings.window_file else {
+        return;
+    };
+    let tmp = path.with_extension("tmp");
+    let written = serde_json::to_string(window)
+        .map_err(std::io::Error::other)
+        .and_then(|text| std::fs::write(&tmp, text))
+        .and_then(|()| std::fs::rename(&tmp, path));
+    if let Err(e) = written {
+        tracing::warn!(path = %path.display(), error = %e, "cannot save the window");
+    }
+}
+
+/// Runs the node until `shutdown`; returns what it recorded.
 pub async fn run(
     session: Session,
     config: PlannerConfig,
@@ -105,18 +216,21 @@ pub async fn run(
         Subscription::new(&session, &keys.all_region_reports(), rejections.clone()).await?;
     let mut clock: Subscription<Tick> =
         Subscription::new(&session, &keys.clock(), rejections.clone()).await?;
+    let mut forecasts: Subscription<DemandForecast> =
+        Subscription::new(&session, &keys.forecast(), rejections.clone()).await?;
     let plans = Publisher::new(&session, keys.plan()).await?;
     let _token = amod_bus::declare_alive(&session, keys.alive(Role::Deepc, "0")).await?;
     let mut seed = 0u64;
     let mut by_step: BTreeMap<u64, BTreeMap<u32, RegionReport>> = BTreeMap::new();
-    // u_k chosen for step k (at the end of step k − 1), waiting for its w and y.
-    let mut chosen: BTreeMap<u64, (Vec<f64>, Vec<f64>)> = BTreeMap::new();
+    let mut forecast_for: BTreeMap<u64, DemandForecast> = BTreeMap::new();
+    let mut window = load_window(&config);
+    window.fleet = config.fleet.clone();
     let mut output = PlannerOutput {
         data: CollectedData::new(&config.scenario, r, config.step_s),
         plans: 0,
+        log: Vec::new(),
         rejected: BTreeMap::new(),
     };
-    let mut done = 0u64;
     loop {
         tokio::select! {
             tick = clock.recv() => match tick {
@@ -131,10 +245,19 @@ pub async fn run(
                     rejections.count("region/*/report: unknown region or key mismatch");
                     continue;
                 }
-                if report.step <= done {
+                if report.step <= window.last_step {
                     continue;
                 }
                 by_step.entry(report.step).or_default().entry(report.region).or_insert(report);
+            }
+            forecast = forecasts.recv() => {
+                let Some(forecast) = forecast else { break };
+                let forecast = forecast.message;
+                if forecast.regions as usize != r {
+                    rejections.count("forecast: another number of regions");
+                    continue;
+                }
+                forecast_for.entry(forecast.step).or_insert(forecast);
             }
             _ = shutdown.wait() => break,
         }
@@ -142,42 +265,140 @@ pub async fn run(
             if reports_k.len() < r {
                 break;
             }
+            let deepc = match &config.mode {
+                PlannerMode::Deepc(settings) => Some(settings),
+                PlannerMode::Random => None,
+            };
+            // DeePC needs the forecast of the next steps.
+            if deepc.is_some() && !forecast_for.contains_key(&(step + 1)) {
+                break;
+            }
             let reports_k = by_step.remove(&step).unwrap_or_default();
-            done = step;
             let column = |f: fn(&RegionReport) -> u32| -> Vec<f64> {
                 reports_k.values().map(|x| f(x) as f64).collect()
             };
             let e = column(|x| x.empty_vehicles);
-            if let Some((u, e_used)) = chosen.remove(&step) {
-                output.data.steps.push(Step {
-                    step,
-                    u,
-                    w_o: column(|x| x.requests_from),
-                    w_d: column(|x| x.requests_to),
-                    y: column(|x| x.answered),
-                    e: e_used,
-                });
+            // u_k: what was planned for this step; without a plan, everybody stayed.
+            let (u, e_used) = window.next_u.take().unwrap_or_else(|| {
+                let stay = (0..r * r)
+                    .map(|k| if k / r == k % r { e[k / r] } else { 0.0 })
+                    .collect();
+                (stay, e.clone())
+            });
+            let recorded = Step {
+                step,
+                u,
+                w_o: column(|x| x.requests_from),
+                w_d: column(|x| x.requests_to),
+                y: column(|x| x.answered),
+                e: e_used,
+            };
+            output.data.steps.push(recorded.clone());
+            window.past.push(recorded);
+            window.last_step = step;
+            let (theta, u_next, status, solve_us) = match deepc {
+                None => {
+                    let mut rng =
+                        amod_city::rng::stream(seed, &format!("random-plan/{}", step + 1));
+                    let theta = random_ratios(&mut rng, r);
+                    let u: Vec<f64> = (0..r * r).map(|k| theta[k] * e[k / r]).collect();
+                    (theta, u, v1::SolverStatus::Solved, 0)
+                }
+                Some(settings) => {
+                    let excess = window.past.len().saturating_sub(settings.t_ini);
+                    window.past.drain(..excess);
+                    let forecast = forecast_for.remove(&(step + 1)).unwrap_or_default();
+                    forecast_for.retain(|&s, _| s > step + 1);
+                    deepc_plan(settings, &window.past, &forecast, &e)
+                }
+            };
+            if deepc.is_none() {
+                // Random mode keeps no window.
+                window.past.clear();
             }
-            let mut rng = amod_city::rng::stream(seed, &format!("random-plan/{}", step + 1));
-            let theta = random_ratios(&mut rng, r);
-            let u: Vec<f64> = (0..r * r).map(|k| theta[k] * e[k / r]).collect();
             let plan = TransferPlan {
                 step: step + 1,
                 regions: r as u32,
-                transfers: u.iter().map(|x| (x + 1e-9).floor()).collect(),
+                transfers: u_next.iter().map(|x| (x + 1e-9).floor()).collect(),
                 ratios: theta,
-                status: v1::SolverStatus::Solved as i32,
+                status: status as i32,
                 objective: 0.0,
-                optimum: u.clone(),
-                solve_time_us: 0,
+                optimum: u_next.clone(),
+                solve_time_us: solve_us,
             };
             plans.put(&plan).await?;
             output.plans += 1;
-            chosen.insert(step + 1, (u, e));
+            output.log.push(PlanRecord {
+                step: step + 1,
+                optimum: u_next.clone(),
+                status,
+                solve_us,
+            });
+            window.next_u = Some((u_next, e));
+            save_window(&config, &window);
         }
     }
     output.rejected = rejections.snapshot();
     Ok(output)
+}
+
+/// The DeePC plan for the next step: `(θ, u*, status, solve µs)`. Until
+/// T_ini steps are known, or when the solve fails, nobody moves (θ = I,
+/// u = diag(e)).
+fn deepc_plan(
+    settings: &DeepcSettings,
+    past: &[Step],
+    forecast: &DemandForecast,
+    e: &[f64],
+) -> (Vec<f64>, Vec<f64>, v1::SolverStatus, u64) {
+    let r = e.len();
+    let stay = |status| {
+        let theta = (0..r * r)
+            .map(|k| if k / r == k % r { 1.0 } else { 0.0 })
+            .collect();
+        let u = (0..r * r)
+            .map(|k| if k / r == k % r { e[k / r] } else { 0.0 })
+            .collect();
+        (theta, u, status, 0)
+    };
+    if past.len() < settings.t_ini || forecast.horizon as usize != settings.horizon {
+        return stay(v1::SolverStatus::Failed);
+    }
+    let online = Online {
+        past: past
+            .iter()
+            .map(|s| Sample {
+                u: s.u.clone(),
+                w_o: s.w_o.clone(),
+                w_d: s.w_d.clone(),
+                y: s.y.clone(),
+            })
+            .collect(),
+        forecast: (0..settings.horizon)
+            .map(|i| {
+                (
+                    forecast.requests_from[i * r..(i + 1) * r].to_vec(),
+                    forecast.requests_to[i * r..(i + 1) * r].to_vec(),
+                )
+            })
+            .collect(),
+        empty: e.to_vec(),
+    };
+    let started = std::time::Instant::now();
+    let plan = settings.model.solve(&online, settings.time_limit_s);
+    let solve_us = started.elapsed().as_micros() as u64;
+    let status = match plan.status {
+        amod_deepc_core::Status::Solved => v1::SolverStatus::Solved,
+        amod_deepc_core::Status::AlmostSolved => v1::SolverStatus::AlmostSolved,
+        amod_deepc_core::Status::Infeasible => v1::SolverStatus::Infeasible,
+        amod_deepc_core::Status::TimeLimit => v1::SolverStatus::TimeLimit,
+        amod_deepc_core::Status::Failed => v1::SolverStatus::Failed,
+    };
+    if !plan.status.is_usable() {
+        let (theta, u, _, _) = stay(status);
+        return (theta, u, status, solve_us);
+    }
+    (plan.ratios, plan.optimum[0].clone(), status, solve_us)
 }
 
 #[cfg(test)]
