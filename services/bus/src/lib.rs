@@ -61,7 +61,9 @@ impl ZenohArgs {
 
     /// The session configuration: from `--config` if given, else peer mode
     /// with multicast scouting off and nothing listening (reachable from
-    /// nowhere); then `--connect` and `--listen` endpoints.
+    /// nowhere) — except that a peer connecting to loopback endpoints listens
+    /// on an ephemeral loopback port, so that peers meeting through a common
+    /// one (gossip) can link to each other; then `--connect` and `--listen`.
     pub fn to_config(&self) -> Result<zenoh::Config, BusError> {
         let mut config = match &self.config {
             Some(path) => zenoh::Config::from_file(path)
@@ -69,7 +71,15 @@ impl ZenohArgs {
             None => {
                 let mut config = zenoh::Config::default();
                 insert(&mut config, "mode", "\"peer\"")?;
-                insert(&mut config, "listen/endpoints", "[]")?;
+                if self.connect.is_empty() {
+                    // Alone in the process: reachable from nowhere.
+                    insert(&mut config, "listen/endpoints", "[]")?;
+                } else if self.connect.iter().all(|e| is_loopback(e)) {
+                    // Peers that connect to a peer reach the others through
+                    // gossip, which needs each of them to listen: on loopback,
+                    // an ephemeral loopback port.
+                    insert(&mut config, "listen/endpoints", "[\"tcp/127.0.0.1:0\"]")?;
+                }
                 config
             }
         };
@@ -89,6 +99,14 @@ impl ZenohArgs {
     pub async fn open(&self) -> Result<Session, BusError> {
         open(self.to_config()?).await
     }
+}
+
+/// Whether an endpoint names this machine's loopback interface.
+fn is_loopback(endpoint: &str) -> bool {
+    let address = endpoint.split_once('/').map_or(endpoint, |(_, rest)| rest);
+    address.starts_with("127.")
+        || address.starts_with("localhost:")
+        || address.starts_with("[::1]:")
 }
 
 fn insert(config: &mut zenoh::Config, key: &str, value: &str) -> Result<(), BusError> {

@@ -248,6 +248,7 @@ pub async fn run(
                 if report.step <= window.last_step {
                     continue;
                 }
+                tracing::debug!(step = report.step, region = report.region, "report");
                 by_step.entry(report.step).or_default().entry(report.region).or_insert(report);
             }
             forecast = forecasts.recv() => {
@@ -257,6 +258,7 @@ pub async fn run(
                     rejections.count("forecast: another number of regions");
                     continue;
                 }
+                tracing::debug!(step = forecast.step, "forecast");
                 forecast_for.entry(forecast.step).or_insert(forecast);
             }
             _ = shutdown.wait() => break,
@@ -327,6 +329,7 @@ pub async fn run(
                 solve_time_us: solve_us,
             };
             plans.put(&plan).await?;
+            tracing::debug!(step = plan.step, status = ?status, "plan published");
             output.plans += 1;
             output.log.push(PlanRecord {
                 step: step + 1,
