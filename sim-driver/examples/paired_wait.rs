@@ -38,7 +38,7 @@ async fn main() -> anyhow::Result<()> {
         let session = ZenohArgs::default().open().await?;
         let (trigger, shutdown) = Shutdown::new();
         let embedded =
-            sim_driver::launch::spawn(&session, &city, policy, &settings.fleet, &shutdown);
+            sim_driver::launch::spawn(&session, &city, policy, &settings.fleet, None, &shutdown);
         let (_, sim) =
             sim_driver::run::run(&session, city.clone(), &settings, shutdown, &mut |_, _| {})
                 .await?;

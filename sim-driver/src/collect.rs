@@ -119,11 +119,11 @@ pub async fn cached_or_collect(
 ) -> Result<CollectedData, CacheError> {
     let steps = scenario.upper.t_d;
     let path = cache_path(scenario, steps);
-    if let Ok(data) = CollectedData::read(&path) {
-        if data.steps.len() == steps {
-            tracing::info!(path = %path.display(), "using cached collected data");
-            return Ok(data);
-        }
+    if let Ok(data) = CollectedData::read(&path)
+        && data.steps.len() == steps
+    {
+        tracing::info!(path = %path.display(), "using cached collected data");
+        return Ok(data);
     }
     let mut framed = scenario.clone();
     frame(&mut framed, steps);

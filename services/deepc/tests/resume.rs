@@ -1,0 +1,190 @@
+//! A restarted DeePC node resumes from its saved window: with the window on
+//! file it ignores reports of steps it has already taken and plans the next
+//! step at once (no T_ini steps of waiting), and it keeps the file current.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use amod_bus::{Rejections, Shutdown, Subscription, ZenohArgs};
+use amod_deepc::data::Step;
+use amod_deepc::{DeepcSettings, PlannerConfig, PlannerMode, Window};
+use amod_deepc_core::{Dims, Model, Sample, Weights};
+use amod_proto::Keys;
+use amod_proto::v1::{DemandForecast, RegionReport, SolverStatus, TransferPlan};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+const R: usize = 2;
+
+fn steps(n: usize) -> Vec<Step> {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    (0..n)
+        .map(|k| {
+            let total = rng.random_range(10..40);
+            let (mut w_o, mut w_d) = (vec![0.0; R], vec![0.0; R]);
+            for _ in 0..total {
+                w_o[rng.random_range(0..R)] += 1.0;
+                w_d[rng.random_range(0..R)] += 1.0;
+            }
+            let e: Vec<f64> = (0..R)
+                .map(|_| rng.random_range(5.0f64..30.0).round())
+                .collect();
+            let mut u = vec![0.0; R * R];
+            for i in 0..R {
+                let stay = rng.random_range(0.6..1.0);
+                u[i * R + i] = e[i] * stay;
+                u[i * R + 1 - i] = e[i] * (1.0 - stay);
+            }
+            let y = (0..R)
+                .map(|i| (w_o[i] * rng.random_range(0.5f64..1.0)).round())
+                .collect();
+            Step {
+                step: k as u64 + 1,
+                u,
+                w_o,
+                w_d,
+                y,
+                e,
+            }
+        })
+        .collect()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn restarted_node_resumes_from_its_window() {
+    let data = steps(300);
+    let samples: Vec<Sample> = data
+        .iter()
+        .map(|s| Sample {
+            u: s.u.clone(),
+            w_o: s.w_o.clone(),
+            w_d: s.w_d.clone(),
+            y: s.y.clone(),
+        })
+        .collect();
+    let dims = Dims {
+        regions: R,
+        t_ini: 4,
+        horizon: 3,
+    };
+    let weights = Weights {
+        alpha: 150.0,
+        q: vec![0.4, 0.6],
+        r: vec![0.0, 2.0, 3.0, 0.0],
+        lambda_g: 1000.0,
+        lambda_y: 0.01,
+    };
+    let model = match Model::new(&samples, dims, weights) {
+        Ok(m) => Arc::new(m),
+        Err(e) => panic!("{e}"),
+    };
+    let fleet = format!("resume-{}", std::process::id());
+    let file = std::env::temp_dir().join(format!("amod-window-{}.json", std::process::id()));
+    // The window a previous life of the node left: steps 7..=10 taken.
+    let saved = Window {
+        fleet: fleet.clone(),
+        last_step: 10,
+        past: data[100..104].to_vec(),
+        next_u: Some((data[104].u.clone(), data[104].e.clone())),
+    };
+    if let Err(e) = std::fs::write(&file, serde_json::to_string(&saved).unwrap_or_default()) {
+        panic!("{e}");
+    }
+    let session = match ZenohArgs::default().open().await {
+        Ok(s) => s,
+        Err(e) => panic!("{e}"),
+    };
+    let keys = match Keys::new(&fleet) {
+        Ok(k) => k,
+        Err(e) => panic!("{e}"),
+    };
+    let mut plans: Subscription<TransferPlan> =
+        match Subscription::new(&session, &keys.plan(), Rejections::default()).await {
+            Ok(s) => s,
+            Err(e) => panic!("{e}"),
+        };
+    let (trigger, shutdown) = Shutdown::new();
+    let config = PlannerConfig {
+        fleet: fleet.clone(),
+        regions: R,
+        scenario: "test".into(),
+        step_s: 600.0,
+        mode: PlannerMode::Deepc(DeepcSettings {
+            model,
+            t_ini: 4,
+            horizon: 3,
+            time_limit_s: 10.0,
+            window_file: Some(file.clone()),
+        }),
+    };
+    let node = tokio::spawn(amod_deepc::run(session.clone(), config, shutdown));
+    // Wait for the node's token.
+    for _ in 0..100 {
+        if amod_bus::alive_now(&session, &keys.all_alive(amod_proto::keys::Role::Deepc))
+            .await
+            .map(|a| !a.is_empty())
+            .unwrap_or(false)
+        {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let report = |step: u64, region: u32, s: &Step| RegionReport {
+        step,
+        region,
+        empty_vehicles: s.e[region as usize] as u32,
+        requests_from: s.w_o[region as usize] as u32,
+        requests_to: s.w_d[region as usize] as u32,
+        answered: s.y[region as usize] as u32,
+    };
+    // A report of a step already taken: ignored.
+    for region in 0..R as u32 {
+        let _ = amod_bus::put(
+            &session,
+            &keys.region_report(region),
+            &report(9, region, &data[104]),
+        )
+        .await;
+    }
+    let next = &data[105..108];
+    let forecast = DemandForecast {
+        step: 12,
+        regions: R as u32,
+        horizon: 3,
+        requests_from: next.iter().flat_map(|s| s.w_o.clone()).collect(),
+        requests_to: next.iter().flat_map(|s| s.w_d.clone()).collect(),
+    };
+    let _ = amod_bus::put(&session, &keys.forecast(), &forecast).await;
+    for region in 0..R as u32 {
+        let _ = amod_bus::put(
+            &session,
+            &keys.region_report(region),
+            &report(11, region, &data[104]),
+        )
+        .await;
+    }
+    let plan = match tokio::time::timeout(Duration::from_secs(10), plans.recv()).await {
+        Ok(Some(p)) => p.message,
+        other => panic!("no plan: {other:?}"),
+    };
+    // The first plan is for step 12, solved: the window was full from the file.
+    assert_eq!(plan.step, 12);
+    assert_eq!(plan.status, SolverStatus::Solved as i32);
+    trigger.trigger();
+    let output = match node.await {
+        Ok(Ok(o)) => o,
+        other => panic!("{other:?}"),
+    };
+    assert_eq!(output.plans, 1);
+    let after: Window = match std::fs::read_to_string(&file)
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+    {
+        Some(w) => w,
+        None => panic!("the window file is gone"),
+    };
+    assert_eq!(after.last_step, 11);
+    assert_eq!(after.past.len(), 4);
+    let _ = std::fs::remove_file(&file);
+    let _ = session.close().await;
+}
