@@ -9,7 +9,6 @@ use amod_bus::{Shutdown, ZenohArgs};
 use amod_city::{City, Scenario};
 use amod_deepc::DeepcSettings;
 use amod_deepc::data::CollectedData;
-use amod_deepc_core::{Dims, Model, Weights};
 
 use crate::fleet::{self, ClockMode, FleetError, Progress};
 use crate::launch::{self, EmbeddedError};
@@ -152,41 +151,12 @@ pub enum CacheError {
     Model(#[from] amod_deepc_core::DeepcError),
 }
 
-/// The DeePC settings of a city's scenario from collected data: Q = Φ^O
-/// (or `upper.q`), R = the measured L^IJ (or `upper.r_km`), the scenario's
-/// α, λ_g, λ_y, T_ini and N.
+/// The DeePC settings of a city's scenario from collected data (see
+/// [`DeepcSettings::for_city`]), kept in memory only.
 pub fn deepc_settings(
     city: &City,
     data: &CollectedData,
     alpha: f64,
 ) -> Result<DeepcSettings, CacheError> {
-    let u = &city.scenario.upper;
-    let r = city.partition.count();
-    let weights = Weights {
-        alpha,
-        q: u.q
-            .clone()
-            .unwrap_or_else(|| city.scenario.regions.phi_o.clone()),
-        r: u.r_km
-            .clone()
-            .unwrap_or_else(|| city.transfer_km.clone())
-            .into_iter()
-            .flatten()
-            .collect(),
-        lambda_g: u.lambda_g,
-        lambda_y: u.lambda_y,
-    };
-    let dims = Dims {
-        regions: r,
-        t_ini: u.t_ini,
-        horizon: u.horizon,
-    };
-    let model = Model::new(&data.samples(), dims, weights)?;
-    Ok(DeepcSettings {
-        model: Arc::new(model),
-        t_ini: u.t_ini,
-        horizon: u.horizon,
-        time_limit_s: 5.0,
-        window_file: None,
-    })
+    Ok(DeepcSettings::for_city(city, data, alpha, None)?)
 }

@@ -327,44 +327,20 @@ async fn run(args: &RunArgs) -> anyhow::Result<()> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
-        )
-        .init();
-    let runtime = match tokio::runtime::Builder::new_multi_thread()
-        .enable_all()
-        .build()
-    {
-        Ok(runtime) => runtime,
-        Err(e) => {
-            eprintln!("error: cannot start the async runtime: {e}");
-            return ExitCode::FAILURE;
-        }
-    };
-    let result = runtime.block_on(async {
-        match &cli.command {
-            Command::Network(args) => network(args),
-            Command::Run(args) => run(args).await,
-            Command::Collect(args) => collect(args).await,
-            Command::Bench(args) => bench::run(args).await,
-        }
-    });
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(error) => {
-            // Reported here, not returned from main: no backtrace for user errors.
-            eprintln!("error: {error:#}");
+    amod_bus::process_main(
+        async move {
+            match &cli.command {
+                Command::Network(args) => network(args),
+                Command::Run(args) => run(args).await,
+                Command::Collect(args) => collect(args).await,
+                Command::Bench(args) => bench::run(args).await,
+            }
+        },
+        |error: &anyhow::Error| {
             let interrupted = error
                 .downcast_ref::<RunError>()
                 .is_some_and(|e| matches!(e, RunError::Fleet(FleetError::Interrupted { .. })));
-            if interrupted {
-                ExitCode::from(130)
-            } else {
-                ExitCode::FAILURE
-            }
-        }
-    }
+            if interrupted { 130 } else { 1 }
+        },
+    )
 }

@@ -327,6 +327,44 @@ pub async fn alive_now(session: &Session, pattern: &str) -> Result<Vec<String>, 
 }
 
 // ---------------------------------------------------------------------------
+// Process entry
+
+/// The body of every binary's `main`: logs to stderr (`RUST_LOG`, default
+/// `warn`), runs `body` on a multi-threaded runtime, and reports an error
+/// itself (`error: …` with its causes, no backtrace) with the exit code
+/// `exit_code` gives it (1 is the usual).
+pub fn process_main<F, E>(body: F, exit_code: impl Fn(&E) -> u8) -> std::process::ExitCode
+where
+    F: std::future::Future<Output = Result<(), E>>,
+    E: std::fmt::Display,
+{
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .init();
+    let runtime = match tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+    {
+        Ok(runtime) => runtime,
+        Err(e) => {
+            eprintln!("error: cannot start the async runtime: {e}");
+            return std::process::ExitCode::FAILURE;
+        }
+    };
+    match runtime.block_on(body) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("error: {error:#}");
+            std::process::ExitCode::from(exit_code(&error))
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------
 // Shutdown
 
 /// Fires a [`Shutdown`].

@@ -86,6 +86,53 @@ pub struct DeepcSettings {
     pub window_file: Option<PathBuf>,
 }
 
+impl DeepcSettings {
+    /// The settings of a city's scenario from collected data: Q = Φ^O (or
+    /// `upper.q`), R = the measured `L^IJ` (or `upper.r_km`), the scenario's
+    /// λ_g, λ_y, T_ini and N, and `alpha`; builds the offline model.
+    pub fn for_city(
+        city: &amod_city::City,
+        data: &CollectedData,
+        alpha: f64,
+        window_file: Option<PathBuf>,
+    ) -> Result<Self, amod_deepc_core::DeepcError> {
+        let u = &city.scenario.upper;
+        let regions = city.partition.count();
+        if data.regions != regions {
+            return Err(amod_deepc_core::DeepcError::Shape(format!(
+                "the data is for {} regions, the city has {regions}",
+                data.regions
+            )));
+        }
+        let weights = amod_deepc_core::Weights {
+            alpha,
+            q: u.q
+                .clone()
+                .unwrap_or_else(|| city.scenario.regions.phi_o.clone()),
+            r: u.r_km
+                .clone()
+                .unwrap_or_else(|| city.transfer_km.clone())
+                .into_iter()
+                .flatten()
+                .collect(),
+            lambda_g: u.lambda_g,
+            lambda_y: u.lambda_y,
+        };
+        let dims = amod_deepc_core::Dims {
+            regions,
+            t_ini: u.t_ini,
+            horizon: u.horizon,
+        };
+        Ok(Self {
+            model: Arc::new(Model::new(&data.samples(), dims, weights)?),
+            t_ini: u.t_ini,
+            horizon: u.horizon,
+            time_limit_s: 5.0,
+            window_file,
+        })
+    }
+}
+
 /// The rolling window, as saved.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Window {

@@ -7,7 +7,6 @@ use amod_bus::{Shutdown, ZenohArgs};
 use amod_city::{City, Scenario};
 use amod_deepc::data::CollectedData;
 use amod_deepc::{DeepcSettings, PlannerConfig, PlannerMode};
-use amod_deepc_core::{Dims, Model, Weights};
 use anyhow::Context;
 use clap::Parser;
 
@@ -56,41 +55,10 @@ async fn run(args: Args) -> anyhow::Result<()> {
             .as_deref()
             .context("--data FILE is required without --random")?;
         let data = CollectedData::read(path)?;
-        let r = city.partition.count();
-        if data.regions != r {
-            anyhow::bail!(
-                "{}: data for {} regions, the city has {r}",
-                path.display(),
-                data.regions
-            );
-        }
-        let weights = Weights {
-            alpha: args.alpha.unwrap_or(u.alpha),
-            q: u.q
-                .clone()
-                .unwrap_or_else(|| scenario.regions.phi_o.clone()),
-            r: u.r_km
-                .clone()
-                .unwrap_or_else(|| city.transfer_km.clone())
-                .into_iter()
-                .flatten()
-                .collect(),
-            lambda_g: u.lambda_g,
-            lambda_y: u.lambda_y,
-        };
-        let dims = Dims {
-            regions: r,
-            t_ini: u.t_ini,
-            horizon: u.horizon,
-        };
-        let model = Model::new(&data.samples(), dims, weights)?;
-        PlannerMode::Deepc(DeepcSettings {
-            model: std::sync::Arc::new(model),
-            t_ini: u.t_ini,
-            horizon: u.horizon,
-            time_limit_s: 5.0,
-            window_file: args.window.clone(),
-        })
+        let alpha = args.alpha.unwrap_or(u.alpha);
+        let settings = DeepcSettings::for_city(&city, &data, alpha, args.window.clone())
+            .with_context(|| format!("cannot build the DeePC model from {}", path.display()))?;
+        PlannerMode::Deepc(settings)
     };
     let config = PlannerConfig {
         fleet: args.fleet,
@@ -110,29 +78,5 @@ async fn run(args: Args) -> anyhow::Result<()> {
 }
 
 fn main() -> ExitCode {
-    let args = Args::parse();
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
-        )
-        .init();
-    let runtime = match tokio::runtime::Builder::new_multi_thread()
-        .enable_all()
-        .build()
-    {
-        Ok(runtime) => runtime,
-        Err(e) => {
-            eprintln!("error: cannot start the async runtime: {e}");
-            return ExitCode::FAILURE;
-        }
-    };
-    match runtime.block_on(run(args)) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(error) => {
-            eprintln!("error: {error:#}");
-            ExitCode::FAILURE
-        }
-    }
+    amod_bus::process_main(run(Args::parse()), |_| 1)
 }
