@@ -170,7 +170,7 @@ pub struct RunReport {
 pub enum RunError {
     /// The policy is not in this build yet.
     #[error(
-        "policy `{0}` is not available yet (`none`, `lower` and `random` are); see the project's issues"
+        "policy `{0}` is not available yet (available: none, lower, upper, upper+lower, random); see the project's issues"
     )]
     Unavailable(&'static str),
     /// The fleet node failed.
