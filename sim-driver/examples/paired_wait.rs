@@ -34,6 +34,7 @@ async fn main() -> anyhow::Result<()> {
             },
             fleet: format!("paired-{}", policy.name()),
             startup_timeout: Duration::from_secs(10),
+            forecast: Default::default(),
         };
         let session = ZenohArgs::default().open().await?;
         let (trigger, shutdown) = Shutdown::new();

@@ -87,6 +87,7 @@ async fn measure(city: Arc<City>, case: &Case, seed: u64) -> anyhow::Result<Figu
         },
         fleet: format!("bench-{}", std::process::id()),
         startup_timeout: Duration::from_secs(10),
+        forecast: Default::default(),
     };
     let (mut sim, mut config, _) = runs::prepare(&city, &settings);
     let window_start = sim.params().window.0;

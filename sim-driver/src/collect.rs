@@ -55,6 +55,7 @@ pub async fn collect(
         },
         fleet: format!("collect-{}-{seed}", std::process::id()),
         startup_timeout: Duration::from_secs(30),
+        forecast: Default::default(),
     };
     let session = ZenohArgs::default().open().await?;
     let (trigger, nodes_stop) = Shutdown::new();

@@ -54,6 +54,23 @@ pub struct FleetConfig {
     pub startup_timeout: Duration,
     /// An upper-layer node must be running too (its token is awaited).
     pub expect_planner: bool,
+    /// The forecast the fleet publishes at every upper step.
+    pub forecast: Forecast,
+}
+
+/// The demand forecast the fleet publishes (as the oracle forecaster).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Forecast {
+    /// The true future counts.
+    #[default]
+    Oracle,
+    /// The true counts plus Gaussian noise on each origin–destination region
+    /// cell at this signal-to-noise ratio (dB), clipped at 0, then summed to
+    /// `w^O` and `w^D` (so `Σ w^O = Σ w^D` still holds); redrawn at every step.
+    Noisy {
+        /// SNR, dB.
+        snr_db: f64,
+    },
 }
 
 /// Why a fleet run stopped early.
@@ -226,6 +243,77 @@ pub fn oracle_forecast(sim: &Simulator, first: u64) -> v1::DemandForecast {
     }
 }
 
+/// The true requests of steps `first..first + N` by (origin, destination)
+/// region cell: `N × R × R`.
+fn od_cells(sim: &Simulator, first: u64, steps: usize) -> Vec<f64> {
+    let city = sim.city();
+    let r = city.partition.count();
+    let step_s = city.scenario.upper.step_s;
+    let start = (first.max(1) - 1) as f64 * step_s;
+    let mut cells = vec![0.0; steps * r * r];
+    let requests = sim.requests();
+    let begin = requests.partition_point(|q| q.issue_s < start);
+    for q in &requests[begin..] {
+        let i = ((q.issue_s - start) / step_s) as usize;
+        if i >= steps {
+            break;
+        }
+        let o = city.partition.region_of[q.origin as usize] as usize;
+        let d = city.partition.region_of[q.destination as usize] as usize;
+        cells[i * r * r + o * r + d] += 1.0;
+    }
+    cells
+}
+
+/// The oracle forecast with Gaussian noise on each OD cell (see
+/// [`Forecast::Noisy`]): σ² is the summed variance of the true OD cells over
+/// the evaluation window's steps, divided by the number of cells and by
+/// `10^(SNR/10)`.
+pub fn noisy_forecast(sim: &Simulator, first: u64, snr_db: f64, seed: u64) -> v1::DemandForecast {
+    use rand_distr::{Distribution, Normal};
+    let city = sim.city();
+    let r = city.partition.count();
+    let n = city.scenario.upper.horizon;
+    let step_s = city.scenario.upper.step_s;
+    let (w0, w1) = city.scenario.window();
+    let first_window = (w0 / step_s).round() as u64 + 1;
+    let window_steps = ((w1 - w0) / step_s).round().max(1.0) as usize;
+    let history = od_cells(sim, first_window, window_steps);
+    let cells = r * r;
+    let mut variance_sum = 0.0;
+    for c in 0..cells {
+        let values: Vec<f64> = (0..window_steps).map(|k| history[k * cells + c]).collect();
+        let mean = values.iter().sum::<f64>() / window_steps as f64;
+        variance_sum +=
+            values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / window_steps as f64;
+    }
+    let sigma = (variance_sum / cells as f64 / 10f64.powf(snr_db / 10.0)).sqrt();
+    let mut rng = amod_city::rng::stream(seed, &format!("forecast-noise/{first}"));
+    let truth = od_cells(sim, first, n);
+    let noise = Normal::new(0.0, sigma.max(0.0)).ok();
+    let mut from = vec![0.0; n * r];
+    let mut to = vec![0.0; n * r];
+    for i in 0..n {
+        for o in 0..r {
+            for d in 0..r {
+                let mut x = truth[i * cells + o * r + d];
+                if let Some(noise) = &noise {
+                    x = (x + noise.sample(&mut rng)).max(0.0);
+                }
+                from[i * r + o] += x;
+                to[i * r + d] += x;
+            }
+        }
+    }
+    v1::DemandForecast {
+        step: first,
+        regions: r as u32,
+        horizon: n as u32,
+        requests_from: from,
+        requests_to: to,
+    }
+}
+
 /// Checks the city-level facts of a batch (its region, its vehicles, its
 /// nodes) and turns it into dense commands.
 fn city_check(sim: &Simulator, region: u32, batch: &TargetBatch) -> Result<Commands, &'static str> {
@@ -261,6 +349,7 @@ struct Bus {
     keys: Keys,
     clock: Publisher,
     forecast: Publisher,
+    forecast_mode: Forecast,
     requests: Publisher,
     regions: Vec<Publisher>,
     targets: Subscription<TargetBatch>,
@@ -281,6 +370,7 @@ impl Bus {
         Ok(Self {
             clock: Publisher::new(session, keys.clock()).await?,
             forecast: Publisher::new(session, keys.forecast()).await?,
+            forecast_mode: Forecast::Oracle,
             requests: Publisher::new(session, keys.requests()).await?,
             regions: region_publishers,
             targets: Subscription::new(session, &keys.all_region_targets(), rejections.clone())
@@ -318,11 +408,15 @@ impl Bus {
         };
         self.requests.put(&events).await?;
         if tick.upper_due {
-            // The oracle forecast (the fleet knows its own request stream),
-            // before the tick, so the planner holds it when reports arrive.
-            self.forecast
-                .put(&oracle_forecast(sim, tick.upper_step + 1))
-                .await?;
+            // The forecast (the fleet knows its own request stream), before
+            // the tick, so the planner holds it when reports arrive.
+            let forecast = match self.forecast_mode {
+                Forecast::Oracle => oracle_forecast(sim, tick.upper_step + 1),
+                Forecast::Noisy { snr_db } => {
+                    noisy_forecast(sim, tick.upper_step + 1, snr_db, tick.run_seed)
+                }
+            };
+            self.forecast.put(&forecast).await?;
         }
         self.clock.put(tick).await
     }
@@ -405,6 +499,7 @@ pub async fn run(
     }
     let scenario = &city.scenario;
     let mut bus = Bus::new(session, keys.clone(), city.partition.count()).await?;
+    bus.forecast_mode = config.forecast;
     let _token = amod_bus::declare_alive(session, keys.alive(Role::Fleet, "sim")).await?;
     wait_for_nodes(session, &keys, config, &mut shutdown).await?;
 

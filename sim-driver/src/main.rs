@@ -107,6 +107,11 @@ struct RunArgs {
     /// α of the DeePC objective (default: the scenario's upper.alpha).
     #[arg(long)]
     alpha: Option<f64>,
+    /// DeePC's demand forecast: `oracle` (the true future counts), `noisy:<SNR dB>`
+    /// (the oracle with Gaussian noise on each OD cell) or `history` (the
+    /// mean of the last T_ini steps, from the past only).
+    #[arg(long, default_value = "oracle", value_parser = parse_forecast, value_name = "KIND")]
+    forecast: ForecastChoice,
     /// Zenoh session. Without --connect/--listen/--config every node runs
     /// inside this process on one isolated session; with them, the policy's
     /// nodes are external processes reached through the given endpoints.
@@ -181,6 +186,27 @@ async fn collect(args: &CollectArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The `--forecast` choice.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum ForecastChoice {
+    Oracle,
+    Noisy(f64),
+    History,
+}
+
+fn parse_forecast(text: &str) -> Result<ForecastChoice, String> {
+    match text {
+        "oracle" => Ok(ForecastChoice::Oracle),
+        "history" => Ok(ForecastChoice::History),
+        _ => match text.strip_prefix("noisy:").map(str::parse::<f64>) {
+            Some(Ok(snr)) if snr.is_finite() => Ok(ForecastChoice::Noisy(snr)),
+            _ => Err(format!(
+                "unknown forecast {text:?}: use oracle, noisy:<SNR dB> (e.g. noisy:15) or history"
+            )),
+        },
+    }
+}
+
 fn network(args: &NetworkArgs) -> anyhow::Result<()> {
     let city = args.scenario.load()?;
     let seed = args.seed.unwrap_or(city.scenario.seeds[0]);
@@ -249,6 +275,10 @@ async fn run(args: &RunArgs) -> anyhow::Result<()> {
         },
         fleet: args.fleet.clone(),
         startup_timeout: Duration::from_secs_f64(args.startup_timeout),
+        forecast: match args.forecast {
+            ForecastChoice::Noisy(snr_db) => sim_driver::fleet::Forecast::Noisy { snr_db },
+            _ => sim_driver::fleet::Forecast::Oracle,
+        },
     };
     let (trigger, shutdown) = Shutdown::new();
     amod_bus::trigger_on_signals(trigger.clone());
@@ -264,7 +294,11 @@ async fn run(args: &RunArgs) -> anyhow::Result<()> {
             )
             .await?;
             let alpha = args.alpha.unwrap_or(city.scenario.upper.alpha);
-            Some(sim_driver::collect::deepc_settings(&city, &data, alpha)?)
+            let mut settings = sim_driver::collect::deepc_settings(&city, &data, alpha)?;
+            if args.forecast == ForecastChoice::History {
+                settings.forecast = amod_deepc::ForecastSource::History;
+            }
+            Some(settings)
         } else {
             None
         };

@@ -91,6 +91,8 @@ pub struct RunSettings {
     pub fleet: String,
     /// Longest wait for the nodes at start.
     pub startup_timeout: Duration,
+    /// The forecast the fleet publishes.
+    pub forecast: crate::fleet::Forecast,
 }
 
 /// What a run prints with `--json`. Timing keys are `wall_s` and those
@@ -205,6 +207,7 @@ pub fn prepare(city: &Arc<City>, settings: &RunSettings) -> (Simulator, FleetCon
         end_s: end,
         startup_timeout: settings.startup_timeout,
         expect_planner: settings.policy.has_planner(),
+        forecast: settings.forecast,
     };
     (sim, config, offered_load)
 }

@@ -55,6 +55,7 @@ fn settings(fleet: &str, timeout: Duration) -> RunSettings {
         },
         fleet: fleet.to_owned(),
         startup_timeout: Duration::from_secs(10),
+        forecast: Default::default(),
     }
 }
 

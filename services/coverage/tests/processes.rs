@@ -48,6 +48,7 @@ fn settings(fleet: &str) -> RunSettings {
         },
         fleet: fleet.to_owned(),
         startup_timeout: Duration::from_secs(60),
+        forecast: Default::default(),
     }
 }
 

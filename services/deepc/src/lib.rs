@@ -84,6 +84,49 @@ pub struct DeepcSettings {
     pub time_limit_s: f64,
     /// Where the rolling window is kept (none: in memory only).
     pub window_file: Option<PathBuf>,
+    /// Where the forecast `ŵ` comes from.
+    pub forecast: ForecastSource,
+}
+
+/// Where the DeePC node takes its demand forecast from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ForecastSource {
+    /// The `forecast` topic (the fleet's oracle, noisy or not, or any forecaster).
+    #[default]
+    Published,
+    /// Its own past only: every step of the horizon is forecast as the mean
+    /// of the last `T_ini` recorded steps (a seasonal-free moving average:
+    /// with constant-rate Poisson demand the best predictor from the past is
+    /// the rate, which the mean estimates; it keeps `Σ w^O = Σ w^D`).
+    History,
+}
+
+/// The history forecast: the mean `w^O`, `w^D` of `past`, for `horizon` steps.
+pub fn history_forecast(
+    past: &[Step],
+    regions: usize,
+    horizon: usize,
+    first: u64,
+) -> DemandForecast {
+    let n = past.len().max(1) as f64;
+    let mean = |f: fn(&Step) -> &Vec<f64>| -> Vec<f64> {
+        (0..regions)
+            .map(|i| {
+                past.iter()
+                    .map(|s| f(s).get(i).copied().unwrap_or(0.0))
+                    .sum::<f64>()
+                    / n
+            })
+            .collect()
+    };
+    let (o, d) = (mean(|s| &s.w_o), mean(|s| &s.w_d));
+    DemandForecast {
+        step: first,
+        regions: regions as u32,
+        horizon: horizon as u32,
+        requests_from: o.iter().copied().cycle().take(horizon * regions).collect(),
+        requests_to: d.iter().copied().cycle().take(horizon * regions).collect(),
+    }
 }
 
 impl DeepcSettings {
@@ -129,6 +172,7 @@ impl DeepcSettings {
             horizon: u.horizon,
             time_limit_s: 5.0,
             window_file,
+            forecast: ForecastSource::Published,
         })
     }
 }
@@ -319,7 +363,8 @@ pub async fn run(
                 PlannerMode::Random => None,
             };
             // DeePC needs the forecast of the next steps.
-            if deepc.is_some() && !forecast_for.contains_key(&(step + 1)) {
+            let published = deepc.is_some_and(|d| d.forecast == ForecastSource::Published);
+            if published && !forecast_for.contains_key(&(step + 1)) {
                 break;
             }
             let reports_k = by_step.remove(&step).unwrap_or_default();
@@ -356,7 +401,14 @@ pub async fn run(
                 Some(settings) => {
                     let excess = window.past.len().saturating_sub(settings.t_ini);
                     window.past.drain(..excess);
-                    let forecast = forecast_for.remove(&(step + 1)).unwrap_or_default();
+                    let forecast = match settings.forecast {
+                        ForecastSource::Published => {
+                            forecast_for.remove(&(step + 1)).unwrap_or_default()
+                        }
+                        ForecastSource::History => {
+                            history_forecast(&window.past, r, settings.horizon, step + 1)
+                        }
+                    };
                     forecast_for.retain(|&s, _| s > step + 1);
                     deepc_plan(settings, &window.past, &forecast, &e)
                 }

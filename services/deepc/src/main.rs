@@ -32,6 +32,10 @@ struct Args {
     /// α of the objective (default: the scenario's upper.alpha).
     #[arg(long)]
     alpha: Option<f64>,
+    /// Forecast from the node's own past (the mean of the last T_ini steps)
+    /// instead of the `forecast` topic.
+    #[arg(long)]
+    history_forecast: bool,
     /// Keep the rolling window in FILE, and resume from it at start.
     #[arg(long, value_name = "FILE")]
     window: Option<PathBuf>,
@@ -56,8 +60,11 @@ async fn run(args: Args) -> anyhow::Result<()> {
             .context("--data FILE is required without --random")?;
         let data = CollectedData::read(path)?;
         let alpha = args.alpha.unwrap_or(u.alpha);
-        let settings = DeepcSettings::for_city(&city, &data, alpha, args.window.clone())
+        let mut settings = DeepcSettings::for_city(&city, &data, alpha, args.window.clone())
             .with_context(|| format!("cannot build the DeePC model from {}", path.display()))?;
+        if args.history_forecast {
+            settings.forecast = amod_deepc::ForecastSource::History;
+        }
         PlannerMode::Deepc(settings)
     };
     let config = PlannerConfig {

@@ -115,6 +115,7 @@ async fn restarted_node_resumes_from_its_window() {
             horizon: 3,
             time_limit_s: 10.0,
             window_file: Some(file.clone()),
+            forecast: amod_deepc::ForecastSource::Published,
         }),
     };
     let node = tokio::spawn(amod_deepc::run(session.clone(), config, shutdown));

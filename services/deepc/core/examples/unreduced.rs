@@ -8,7 +8,9 @@ use std::time::Instant;
 
 use amod_deepc_core::{Dims, Model, Online, Sample, Weights, hankel};
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, ZeroConeT};
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, ZeroConeT,
+};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -138,9 +140,7 @@ fn full_objective(data: &[Sample], d: Dims, w: &Weights, on: &Online) -> f64 {
     }
     let a = CscMatrix::new_from_triplets(b.len(), n, ri, ci, vi);
     let cones = [ZeroConeT(eq), NonnegativeConeT(b.len() - eq)];
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-                .build();
+    let settings = DefaultSettingsBuilder::default().verbose(false).build();
     let Ok(settings) = settings else {
         panic!("settings")
     };
@@ -153,13 +153,24 @@ fn full_objective(data: &[Sample], d: Dims, w: &Weights, on: &Online) -> f64 {
     solver.solution.obj_val
 }
 
-
 fn main() {
-    let d = Dims { regions: R, t_ini: 35, horizon: 10 };
+    let d = Dims {
+        regions: R,
+        t_ini: 35,
+        horizon: 10,
+    };
     let weights = Weights {
         alpha: 150.0,
         q: vec![0.06, 0.35, 0.22, 0.29, 0.08],
-        r: (0..R * R).map(|k| if k / R == k % R { 0.0 } else { 2.0 + (k % 7) as f64 * 0.4 }).collect(),
+        r: (0..R * R)
+            .map(|k| {
+                if k / R == k % R {
+                    0.0
+                } else {
+                    2.0 + (k % 7) as f64 * 0.4
+                }
+            })
+            .collect(),
         lambda_g: 1000.0,
         lambda_y: 0.01,
     };
@@ -169,8 +180,13 @@ fn main() {
     let now = &test[at + d.t_ini];
     let online = Online {
         past: test[at..at + d.t_ini].to_vec(),
-        forecast: test[at + d.t_ini..at + d.t_ini + d.horizon].iter().map(|s| (s.w_o.clone(), s.w_d.clone())).collect(),
-        empty: (0..R).map(|i| now.u[i * R..(i + 1) * R].iter().sum()).collect(),
+        forecast: test[at + d.t_ini..at + d.t_ini + d.horizon]
+            .iter()
+            .map(|s| (s.w_o.clone(), s.w_d.clone()))
+            .collect(),
+        empty: (0..R)
+            .map(|i| now.u[i * R..(i + 1) * R].iter().sum())
+            .collect(),
     };
     let start = Instant::now();
     let model = match Model::new(train, d, weights.clone()) {
@@ -178,8 +194,16 @@ fn main() {
         Err(e) => panic!("{e}"),
     };
     let plan = model.solve(&online, 60.0);
-    println!("reduced: {:?}, objective {:.6}, {:.2} s including the factorization", plan.status, plan.objective, start.elapsed().as_secs_f64());
+    println!(
+        "reduced: {:?}, objective {:.6}, {:.2} s including the factorization",
+        plan.status,
+        plan.objective,
+        start.elapsed().as_secs_f64()
+    );
     let start = Instant::now();
     let objective = full_objective(train, d, &weights, &online);
-    println!("unreduced: objective {objective:.6}, {:.1} s", start.elapsed().as_secs_f64());
+    println!(
+        "unreduced: objective {objective:.6}, {:.1} s",
+        start.elapsed().as_secs_f64()
+    );
 }
