@@ -217,22 +217,21 @@ pub fn snapshots(sim: &Simulator, tick_seq: u64) -> Vec<v1::RegionVehicles> {
 /// The true request counts of upper steps `first..first + N` by origin and
 /// destination region (step k covers `[(k − 1)·T_u, k·T_u)`).
 pub fn oracle_forecast(sim: &Simulator, first: u64) -> v1::DemandForecast {
-    let city = sim.city();
-    let r = city.partition.count();
-    let n = city.scenario.upper.horizon;
-    let step_s = city.scenario.upper.step_s;
-    let start = (first - 1) as f64 * step_s;
+    let n = sim.city().scenario.upper.horizon;
+    forecast_from_cells(sim, first, &od_cells(sim, first, n))
+}
+
+/// A forecast from `N × R × R` origin–destination cells: `w^O` their row
+/// sums, `w^D` their column sums (so both count the same requests).
+fn forecast_from_cells(sim: &Simulator, first: u64, cells: &[f64]) -> v1::DemandForecast {
+    let r = sim.city().partition.count();
+    let n = cells.len() / (r * r);
     let mut from = vec![0.0; n * r];
     let mut to = vec![0.0; n * r];
-    let requests = sim.requests();
-    let begin = requests.partition_point(|q| q.issue_s < start);
-    for q in &requests[begin..] {
-        let i = ((q.issue_s - start) / step_s) as usize;
-        if i >= n {
-            break;
-        }
-        from[i * r + city.partition.region_of[q.origin as usize] as usize] += 1.0;
-        to[i * r + city.partition.region_of[q.destination as usize] as usize] += 1.0;
+    for (k, &x) in cells.iter().enumerate() {
+        let (i, o, d) = (k / (r * r), (k / r) % r, k % r);
+        from[i * r + o] += x;
+        to[i * r + d] += x;
     }
     v1::DemandForecast {
         step: first,
@@ -289,29 +288,13 @@ pub fn noisy_forecast(sim: &Simulator, first: u64, snr_db: f64, seed: u64) -> v1
     }
     let sigma = (variance_sum / cells as f64 / 10f64.powf(snr_db / 10.0)).sqrt();
     let mut rng = amod_city::rng::stream(seed, &format!("forecast-noise/{first}"));
-    let truth = od_cells(sim, first, n);
-    let noise = Normal::new(0.0, sigma.max(0.0)).ok();
-    let mut from = vec![0.0; n * r];
-    let mut to = vec![0.0; n * r];
-    for i in 0..n {
-        for o in 0..r {
-            for d in 0..r {
-                let mut x = truth[i * cells + o * r + d];
-                if let Some(noise) = &noise {
-                    x = (x + noise.sample(&mut rng)).max(0.0);
-                }
-                from[i * r + o] += x;
-                to[i * r + d] += x;
-            }
+    let mut cells = od_cells(sim, first, n);
+    if let Ok(noise) = Normal::new(0.0, sigma.max(0.0)) {
+        for x in &mut cells {
+            *x = (*x + noise.sample(&mut rng)).max(0.0);
         }
     }
-    v1::DemandForecast {
-        step: first,
-        regions: r as u32,
-        horizon: n as u32,
-        requests_from: from,
-        requests_to: to,
-    }
+    forecast_from_cells(sim, first, &cells)
 }
 
 /// Checks the city-level facts of a batch (its region, its vehicles, its
