@@ -9,30 +9,12 @@ use std::time::Instant;
 #[path = "../support/synthetic.rs"]
 mod synthetic;
 
-use amod_deepc_core::{Dims, Model, Online, Weights};
-use synthetic::{R, data};
+use amod_deepc_core::Model;
+use synthetic::{data, online_at, paper_dims, paper_weights};
 
 fn main() {
-    let d = Dims {
-        regions: R,
-        t_ini: 35,
-        horizon: 10,
-    };
-    let weights = Weights {
-        alpha: 150.0,
-        q: vec![0.06, 0.35, 0.22, 0.29, 0.08],
-        r: (0..R * R)
-            .map(|k| {
-                if k / R == k % R {
-                    0.0
-                } else {
-                    2.0 + (k % 7) as f64 * 0.4
-                }
-            })
-            .collect(),
-        lambda_g: 1000.0,
-        lambda_y: 0.01,
-    };
+    let d = paper_dims();
+    let weights = paper_weights();
     let data = data(3000 + 200);
     let (train, test) = data.split_at(3000);
     let start = Instant::now();
@@ -50,17 +32,7 @@ fn main() {
     let mut times = Vec::new();
     let mut statuses = std::collections::BTreeMap::new();
     for at in 0..50 {
-        let now = &test[at + d.t_ini];
-        let online = Online {
-            past: test[at..at + d.t_ini].to_vec(),
-            forecast: test[at + d.t_ini..at + d.t_ini + d.horizon]
-                .iter()
-                .map(|s| (s.w_o.clone(), s.w_d.clone()))
-                .collect(),
-            empty: (0..R)
-                .map(|i| now.u[i * R..(i + 1) * R].iter().sum())
-                .collect(),
-        };
+        let online = online_at(test, at, d);
         let start = Instant::now();
         let plan = model.solve(&online, 10.0);
         times.push(start.elapsed().as_secs_f64() * 1000.0);

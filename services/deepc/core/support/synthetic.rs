@@ -2,7 +2,7 @@
 //! Poisson-like demand with the paper's shares, mostly-staying random
 //! transfers. Shared by the benchmark and the `unreduced` example (`#[path]`).
 
-use amod_deepc_core::Sample;
+use amod_deepc_core::{Dims, Online, Sample, Weights};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -51,4 +51,50 @@ pub fn data(steps: usize) -> Vec<Sample> {
             Sample { u, w_o, w_d, y }
         })
         .collect()
+}
+
+/// The paper's sizes: T_ini = 35, N = 10, R = 5.
+pub fn paper_dims() -> Dims {
+    Dims {
+        regions: R,
+        t_ini: 35,
+        horizon: 10,
+    }
+}
+
+/// The paper's weights, with made-up inter-region costs.
+pub fn paper_weights() -> Weights {
+    Weights {
+        alpha: 150.0,
+        q: vec![0.06, 0.35, 0.22, 0.29, 0.08],
+        r: (0..R * R)
+            .map(|k| {
+                if k / R == k % R {
+                    0.0
+                } else {
+                    2.0 + (k % 7) as f64 * 0.4
+                }
+            })
+            .collect(),
+        lambda_g: 1000.0,
+        lambda_y: 0.01,
+    }
+}
+
+/// The online inputs of a window of `data` starting at `at`: its first
+/// T_ini steps as the past, the next N as the (perfect) forecast, the row
+/// sums of the next step's u as the empty vehicles.
+pub fn online_at(data: &[Sample], at: usize, d: Dims) -> Online {
+    let r = d.regions;
+    let now = &data[at + d.t_ini];
+    Online {
+        past: data[at..at + d.t_ini].to_vec(),
+        forecast: data[at + d.t_ini..at + d.t_ini + d.horizon]
+            .iter()
+            .map(|s| (s.w_o.clone(), s.w_d.clone()))
+            .collect(),
+        empty: (0..r)
+            .map(|i| now.u[i * r..(i + 1) * r].iter().sum())
+            .collect(),
+    }
 }

@@ -3,8 +3,11 @@
 
 #[path = "../support/full_problem.rs"]
 mod full_problem;
+#[path = "../support/synthetic.rs"]
+#[allow(dead_code)]
+mod synthetic;
 
-use amod_deepc_core::{Dims, Model, Online, Sample, Status, Weights};
+use amod_deepc_core::{Dims, Model, Sample, Status, Weights};
 use clarabel::solver::SolverStatus;
 use full_problem::full_objective;
 use rand::{Rng, SeedableRng};
@@ -51,20 +54,6 @@ fn weights() -> Weights {
     }
 }
 
-fn online(data: &[Sample], at: usize, d: Dims) -> Online {
-    let now = &data[at + d.t_ini];
-    Online {
-        past: data[at..at + d.t_ini].to_vec(),
-        forecast: data[at + d.t_ini..at + d.t_ini + d.horizon]
-            .iter()
-            .map(|s| (s.w_o.clone(), s.w_d.clone()))
-            .collect(),
-        empty: (0..R)
-            .map(|i| now.u[i * R..(i + 1) * R].iter().sum())
-            .collect(),
-    }
-}
-
 #[test]
 fn reduced_solve_matches_the_full_problem() {
     let d = Dims {
@@ -82,7 +71,7 @@ fn reduced_solve_matches_the_full_problem() {
         assert_eq!(model.columns, 294);
         assert!(model.free() > 0 && model.free() < model.rank());
         for at in [50, 120, 250] {
-            let on = online(&data, at, d);
+            let on = synthetic::online_at(&data, at, d);
             let plan = model.solve(&on, 10.0);
             assert_eq!(plan.status, Status::Solved, "seed {seed} at {at}");
             let (status, full) = full_objective(&data, d, &weights(), &on);
@@ -125,17 +114,17 @@ fn infeasible_and_degenerate_inputs_give_failed_plans() {
         Err(e) => panic!("{e}"),
     };
     // Negative empty vehicles: no u ≥ 0 has those row sums.
-    let mut on = online(&data, 60, d);
+    let mut on = synthetic::online_at(&data, 60, d);
     on.empty = vec![-5.0, 3.0];
     let plan = model.solve(&on, 10.0);
     assert_eq!(plan.status, Status::Infeasible);
     assert_eq!(plan.transfers, vec![0.0; 4]);
     assert_eq!(plan.ratios, vec![1.0, 0.0, 0.0, 1.0]);
     // A NaN in the inputs, or the wrong sizes.
-    let mut on = online(&data, 60, d);
+    let mut on = synthetic::online_at(&data, 60, d);
     on.past[1].y[0] = f64::NAN;
     assert_eq!(model.solve(&on, 10.0).status, Status::Failed);
-    let mut on = online(&data, 60, d);
+    let mut on = synthetic::online_at(&data, 60, d);
     on.forecast.pop();
     assert_eq!(model.solve(&on, 10.0).status, Status::Failed);
     // Degenerate data: all zeros. The model builds (rank 0) and any
@@ -154,7 +143,7 @@ fn infeasible_and_degenerate_inputs_give_failed_plans() {
         Err(e) => panic!("{e}"),
     };
     assert_eq!(degenerate.rank(), 0);
-    let plan = degenerate.solve(&online(&data, 60, d), 10.0);
+    let plan = degenerate.solve(&synthetic::online_at(&data, 60, d), 10.0);
     assert!(!plan.status.is_usable());
     // Non-finite data is refused when the model is built.
     let mut bad = data.clone();
