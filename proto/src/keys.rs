@@ -94,6 +94,11 @@ impl Keys {
         format!("{}/region/{region}/vehicles", self.prefix)
     }
 
+    /// Vehicle snapshots of every region (a subscription key, the LP node's).
+    pub fn all_region_vehicles(&self) -> String {
+        format!("{}/region/*/vehicles", self.prefix)
+    }
+
     /// Request events, fleet → LP node and region nodes.
     pub fn requests(&self) -> String {
         format!("{}/requests", self.prefix)
@@ -161,6 +166,7 @@ mod tests {
         let keys = Keys::new("test-1")?;
         assert_eq!(keys.clock(), "amod/test-1/clock");
         assert_eq!(keys.region_vehicles(3), "amod/test-1/region/3/vehicles");
+        assert_eq!(keys.all_region_vehicles(), "amod/test-1/region/*/vehicles");
         assert_eq!(keys.region_report(0), "amod/test-1/region/0/report");
         assert_eq!(keys.all_region_reports(), "amod/test-1/region/*/report");
         assert_eq!(keys.region_targets(4), "amod/test-1/region/4/targets");

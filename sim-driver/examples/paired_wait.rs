@@ -35,11 +35,12 @@ async fn main() -> anyhow::Result<()> {
             fleet: format!("paired-{}", policy.name()),
             startup_timeout: Duration::from_secs(10),
             forecast: Default::default(),
+            warmup: Default::default(),
         };
         let session = ZenohArgs::default().open().await?;
         let (trigger, shutdown) = Shutdown::new();
         let embedded =
-            sim_driver::launch::spawn(&session, &city, policy, &settings.fleet, None, &shutdown);
+            sim_driver::launch::spawn_for_run(&session, &city, &settings, None, true, &shutdown);
         let (_, sim) =
             sim_driver::run::run(&session, city.clone(), &settings, shutdown, &mut |_, _| {})
                 .await?;

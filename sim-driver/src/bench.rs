@@ -9,7 +9,7 @@ use amod_city::{City, Scenario};
 use anyhow::Context;
 use serde::Serialize;
 use sim_driver::fleet::{self, ClockMode};
-use sim_driver::run::{self as runs, Policy, RunSettings};
+use sim_driver::run::{self as runs, Policy, RunSettings, Warmup};
 use sim_driver::stand_in::{self, Behaviour};
 
 /// Arguments of `amod-sim bench`.
@@ -88,6 +88,7 @@ async fn measure(city: Arc<City>, case: &Case, seed: u64) -> anyhow::Result<Figu
         fleet: format!("bench-{}", std::process::id()),
         startup_timeout: Duration::from_secs(10),
         forecast: Default::default(),
+        warmup: Warmup::Idle,
     };
     let (mut sim, mut config, _) = runs::prepare(&city, &settings);
     let window_start = sim.params().window.0;

@@ -12,7 +12,7 @@ use amod_deepc::data::CollectedData;
 
 use crate::fleet::{self, ClockMode, FleetError, Progress};
 use crate::launch::{self, EmbeddedError};
-use crate::run::{self as runs, Policy, RunSettings};
+use crate::run::{self as runs, Policy, RunSettings, Warmup};
 
 /// Why a collection failed.
 #[derive(Debug, thiserror::Error)]
@@ -56,6 +56,7 @@ pub async fn collect(
         fleet: format!("collect-{}-{seed}", std::process::id()),
         startup_timeout: Duration::from_secs(30),
         forecast: Default::default(),
+        warmup: Warmup::Idle,
     };
     let session = ZenohArgs::default().open().await?;
     let (trigger, nodes_stop) = Shutdown::new();

@@ -10,6 +10,12 @@
 //! applies them in region order, so the result does not depend on arrival
 //! order; in **live** mode it never waits and applies the latest targets of
 //! each region as they come, pacing simulated time against the wall clock.
+//!
+//! With a collection warm-up ([`FleetConfig::collection_warmup`]) the ticks
+//! before the evaluation window carry `warmup = true`: every region node and
+//! an upper-layer node then act as the data-collection policy and the fleet
+//! applies their targets, so every policy starts the window from the same
+//! fleet state and the upper layer's past is real data.
 
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
@@ -44,10 +50,20 @@ pub struct FleetConfig {
     pub seed: u64,
     /// Lockstep or live.
     pub mode: ClockMode,
-    /// Region nodes whose targets are expected at every tick.
+    /// Region nodes whose targets are expected at every tick under control.
     pub expected_regions: Vec<u32>,
-    /// Targets are applied (and, in lockstep, awaited) from this simulated time on.
+    /// The policy under test controls the fleet from this simulated time on
+    /// (the start of the evaluation window).
     pub control_from_s: f64,
+    /// Before `control_from_s`, the data-collection policy controls the
+    /// fleet (DESIGN.md §5): ticks carry `warmup = true`, every region node
+    /// is awaited and its targets applied, and an upper-layer node must run.
+    /// Without it, the fleet runs uncontrolled until `control_from_s` and the
+    /// answers of that time (awaited in lockstep) are ignored.
+    pub collection_warmup: bool,
+    /// An LP node answers every tick under control (on `lp/targets`); its
+    /// targets are applied after the region nodes'.
+    pub expect_lp: bool,
     /// End of the run, simulated seconds.
     pub end_s: f64,
     /// Longest wait for the expected nodes' liveliness tokens at start.
@@ -97,6 +113,28 @@ pub enum FleetError {
         timeout: Duration,
         /// The key it should answer on.
         key: String,
+    },
+    /// The LP node did not answer a tick in time.
+    #[error(
+        "the LP node did not answer tick {tick} (sim time {sim_time_s} s) within {timeout:?}: nothing valid arrived on {key}"
+    )]
+    LpSilent {
+        /// The tick's sequence number.
+        tick: u64,
+        /// Its simulated time.
+        sim_time_s: f64,
+        /// The wait.
+        timeout: Duration,
+        /// The key it should answer on.
+        key: String,
+    },
+    /// The LP node never declared its liveliness token.
+    #[error("the LP node is not running: no liveliness token on {pattern} after {timeout:?}")]
+    LpNotRunning {
+        /// The liveliness key pattern.
+        pattern: String,
+        /// The wait.
+        timeout: Duration,
     },
     /// Expected nodes never declared their liveliness token.
     #[error(
@@ -299,12 +337,19 @@ pub fn noisy_forecast(sim: &Simulator, first: u64, snr_db: f64, seed: u64) -> v1
 
 /// Checks the city-level facts of a batch (its region, its vehicles, its
 /// nodes) and turns it into dense commands.
-fn city_check(sim: &Simulator, region: u32, batch: &TargetBatch) -> Result<Commands, &'static str> {
-    if batch.region != region {
-        return Err("region differs from its key");
-    }
-    if region as usize >= sim.city().partition.count() {
-        return Err("unknown region");
+/// `region` is `None` for the LP node's batches (fleet-wide).
+fn city_check(
+    sim: &Simulator,
+    region: Option<u32>,
+    batch: &TargetBatch,
+) -> Result<Commands, &'static str> {
+    if let Some(region) = region {
+        if batch.region != region {
+            return Err("region differs from its key");
+        }
+        if region as usize >= sim.city().partition.count() {
+            return Err("unknown region");
+        }
     }
     let vehicles = sim.vehicles().len();
     batch
@@ -336,11 +381,14 @@ struct Bus {
     requests: Publisher,
     regions: Vec<Publisher>,
     targets: Subscription<TargetBatch>,
+    lp_targets: Subscription<TargetBatch>,
     rejections: Rejections,
     /// Live mode: the first tick under control; answers to earlier ticks
     /// trail in and are ignored without counting (their number depends on
     /// timing, not on the run). Lockstep waits for every tick instead.
     first_controlled: u64,
+    /// Live mode: the first tick of the policy under test (after the warm-up).
+    first_window: u64,
 }
 
 impl Bus {
@@ -358,9 +406,11 @@ impl Bus {
             regions: region_publishers,
             targets: Subscription::new(session, &keys.all_region_targets(), rejections.clone())
                 .await?,
+            lp_targets: Subscription::new(session, &keys.lp_targets(), rejections.clone()).await?,
             rejections,
             keys,
             first_controlled: u64::MAX,
+            first_window: u64::MAX,
         })
     }
 
@@ -410,9 +460,10 @@ async fn wait_for_nodes(
     session: &Session,
     keys: &Keys,
     config: &FleetConfig,
+    sim_regions: usize,
     shutdown: &mut Shutdown,
 ) -> Result<(), FleetError> {
-    if config.expect_planner {
+    if config.expect_planner || config.collection_warmup {
         let pattern = keys.all_alive(Role::Deepc);
         let start = Instant::now();
         while amod_bus::alive_now(session, &pattern).await?.is_empty() {
@@ -428,15 +479,35 @@ async fn wait_for_nodes(
             }
         }
     }
-    if config.expected_regions.is_empty() {
+    if config.expect_lp {
+        let pattern = keys.all_alive(Role::Lp);
+        let start = Instant::now();
+        while amod_bus::alive_now(session, &pattern).await?.is_empty() {
+            if start.elapsed() >= config.startup_timeout {
+                return Err(FleetError::LpNotRunning {
+                    pattern,
+                    timeout: config.startup_timeout,
+                });
+            }
+            tokio::select! {
+                _ = tokio::time::sleep(Duration::from_millis(50)) => {}
+                _ = shutdown.wait() => return Err(FleetError::Interrupted { sim_time_s: 0.0 }),
+            }
+        }
+    }
+    let expected = if config.collection_warmup {
+        (0..sim_regions as u32).collect()
+    } else {
+        config.expected_regions.clone()
+    };
+    if expected.is_empty() {
         return Ok(());
     }
     let pattern = keys.all_alive(Role::Coverage);
     let start = Instant::now();
     loop {
         let alive = amod_bus::alive_now(session, &pattern).await?;
-        let missing: Vec<u32> = config
-            .expected_regions
+        let missing: Vec<u32> = expected
             .iter()
             .copied()
             .filter(|r| !alive.contains(&keys.alive(Role::Coverage, &r.to_string())))
@@ -484,7 +555,15 @@ pub async fn run(
     let mut bus = Bus::new(session, keys.clone(), city.partition.count()).await?;
     bus.forecast_mode = config.forecast;
     let _token = amod_bus::declare_alive(session, keys.alive(Role::Fleet, "sim")).await?;
-    wait_for_nodes(session, &keys, config, &mut shutdown).await?;
+    wait_for_nodes(
+        session,
+        &keys,
+        config,
+        city.partition.count(),
+        &mut shutdown,
+    )
+    .await?;
+    let all_regions: Vec<u32> = (0..city.partition.count() as u32).collect();
 
     let tick_s = scenario.lower.step_s;
     let ticks_per_upper = (scenario.upper.step_s / tick_s).round() as u64;
@@ -504,6 +583,14 @@ pub async fn run(
             stats.warmup = started.elapsed();
             warmup_done = true;
         }
+        let controlled = sim.time_s() >= config.control_from_s - 1e-9;
+        let warmup = config.collection_warmup && !controlled;
+        // Whose answers count at this tick.
+        let expected: &[u32] = if warmup {
+            &all_regions
+        } else {
+            &config.expected_regions
+        };
         seq += 1;
         let k = seq - 1;
         let upper_due = k > 0 && k.is_multiple_of(ticks_per_upper);
@@ -515,30 +602,34 @@ pub async fn run(
             upper_step: if upper_due { k / ticks_per_upper } else { 0 },
             run_seed: config.seed,
             lockstep: matches!(config.mode, ClockMode::Lockstep { .. }),
+            warmup,
         };
         let bus_start = Instant::now();
         bus.publish_tick(sim, &tick).await?;
-        let controlled = sim.time_s() >= config.control_from_s - 1e-9;
-        if controlled && bus.first_controlled == u64::MAX {
+        let applied = controlled || warmup;
+        if applied && bus.first_controlled == u64::MAX {
             bus.first_controlled = seq;
+        }
+        if controlled && bus.first_window == u64::MAX {
+            bus.first_window = seq;
         }
         match config.mode {
             // Lockstep waits for every tick's answers, also before control
             // starts (they are then ignored): nodes never fall behind.
-            ClockMode::Lockstep { answer_timeout } if !config.expected_regions.is_empty() => {
+            ClockMode::Lockstep { answer_timeout } if !expected.is_empty() => {
                 let answers = collect_answers(
                     &mut bus,
                     sim,
-                    config,
+                    expected,
                     &tick,
                     answer_timeout,
                     &mut shutdown,
                     &mut stats,
                 )
                 .await?;
-                if controlled {
+                if applied {
                     for (&region, commands) in &answers {
-                        apply(sim, region, commands, &mut stats);
+                        apply(sim, Some(region), commands, &mut stats);
                     }
                 }
             }
@@ -551,10 +642,15 @@ pub async fn run(
                         continue;
                     };
                     let batch = received.message;
-                    if batch.tick_seq < bus.first_controlled {
+                    // Answers to ticks before control, or to warm-up ticks
+                    // from nodes the policy lacks, trail in and are ignored.
+                    if batch.tick_seq < bus.first_controlled
+                        || (batch.tick_seq < bus.first_window && !expected.contains(&region))
+                    {
                         continue;
                     }
-                    if !controlled
+                    if !applied
+                        || !expected.contains(&region)
                         || last_applied
                             .get(&region)
                             .is_some_and(|&s| batch.tick_seq <= s)
@@ -562,10 +658,10 @@ pub async fn run(
                         stats.stale_messages += 1;
                         continue;
                     }
-                    match city_check(sim, region, &batch) {
+                    match city_check(sim, Some(region), &batch) {
                         Ok(commands) => {
                             last_applied.insert(region, batch.tick_seq);
-                            apply(sim, region, &commands, &mut stats);
+                            apply(sim, Some(region), &commands, &mut stats);
                         }
                         Err(reason) => bus
                             .rejections
@@ -573,6 +669,19 @@ pub async fn run(
                     }
                 }
             }
+        }
+        // The LP node answers every tick outside a collection warm-up.
+        if config.expect_lp && !warmup {
+            lp_answer(
+                &mut bus,
+                sim,
+                config,
+                &tick,
+                controlled,
+                &mut shutdown,
+                &mut stats,
+            )
+            .await?;
         }
         stats.bus += bus_start.elapsed();
         stats.ticks += 1;
@@ -600,9 +709,9 @@ pub async fn run(
 
 /// Applies the commands of `region`'s node; a command for a vehicle that is
 /// no longer empty, or no longer in that region (live mode), is skipped.
-fn apply(sim: &mut Simulator, region: u32, commands: &[Command], stats: &mut FleetStats) {
+fn apply(sim: &mut Simulator, region: Option<u32>, commands: &[Command], stats: &mut FleetStats) {
     for &(vehicle, node, reason) in commands {
-        if sim.region_of_vehicle(vehicle) != region {
+        if region.is_some_and(|r| sim.region_of_vehicle(vehicle) != r) {
             stats.stale_targets += 1;
             continue;
         }
@@ -613,12 +722,66 @@ fn apply(sim: &mut Simulator, region: u32, commands: &[Command], stats: &mut Fle
     }
 }
 
+/// The LP node's answer to `tick`: awaited in lockstep, the latest one
+/// that came in live mode; applied when `controlled`.
+async fn lp_answer(
+    bus: &mut Bus,
+    sim: &mut Simulator,
+    config: &FleetConfig,
+    tick: &v1::Tick,
+    controlled: bool,
+    shutdown: &mut Shutdown,
+    stats: &mut FleetStats,
+) -> Result<(), FleetError> {
+    let mut latest: Option<Commands> = None;
+    match config.mode {
+        ClockMode::Lockstep { answer_timeout } => {
+            let deadline = tokio::time::Instant::now() + answer_timeout;
+            while latest.is_none() {
+                let received = tokio::select! {
+                    received = bus.lp_targets.recv() => received,
+                    _ = tokio::time::sleep_until(deadline) => None,
+                    _ = shutdown.wait() => return Err(FleetError::Interrupted { sim_time_s: sim.time_s() }),
+                };
+                let Some(received) = received else {
+                    return Err(FleetError::LpSilent {
+                        tick: tick.seq,
+                        sim_time_s: sim.time_s(),
+                        timeout: answer_timeout,
+                        key: bus.keys.lp_targets(),
+                    });
+                };
+                if received.message.tick_seq != tick.seq {
+                    stats.stale_messages += 1;
+                    continue;
+                }
+                match city_check(sim, None, &received.message) {
+                    Ok(commands) => latest = Some(commands),
+                    Err(reason) => bus.rejections.count(format!("lp/targets: {reason}")),
+                }
+            }
+        }
+        ClockMode::Live { .. } => {
+            while let Some(received) = bus.lp_targets.try_recv() {
+                match city_check(sim, None, &received.message) {
+                    Ok(commands) => latest = Some(commands),
+                    Err(reason) => bus.rejections.count(format!("lp/targets: {reason}")),
+                }
+            }
+        }
+    }
+    if controlled && let Some(commands) = latest {
+        apply(sim, None, &commands, stats);
+    }
+    Ok(())
+}
+
 /// Waits for the answer of every expected region to `tick`; returns the
 /// commands by region (applied in region order by the caller).
 async fn collect_answers(
     bus: &mut Bus,
     sim: &Simulator,
-    config: &FleetConfig,
+    expected: &[u32],
     tick: &v1::Tick,
     timeout: Duration,
     shutdown: &mut Shutdown,
@@ -626,15 +789,14 @@ async fn collect_answers(
 ) -> Result<BTreeMap<u32, Commands>, FleetError> {
     let mut answers: BTreeMap<u32, Commands> = BTreeMap::new();
     let deadline = tokio::time::Instant::now() + timeout;
-    while answers.len() < config.expected_regions.len() {
+    while answers.len() < expected.len() {
         let received = tokio::select! {
             received = bus.targets.recv() => received,
             _ = tokio::time::sleep_until(deadline) => None,
             _ = shutdown.wait() => return Err(FleetError::Interrupted { sim_time_s: sim.time_s() }),
         };
         let Some(received) = received else {
-            let region = config
-                .expected_regions
+            let region = expected
                 .iter()
                 .copied()
                 .find(|r| !answers.contains_key(r))
@@ -653,13 +815,13 @@ async fn collect_answers(
         };
         let batch = received.message;
         if batch.tick_seq != tick.seq
-            || !config.expected_regions.contains(&region)
+            || !expected.contains(&region)
             || answers.contains_key(&region)
         {
             stats.stale_messages += 1;
             continue;
         }
-        match city_check(sim, region, &batch) {
+        match city_check(sim, Some(region), &batch) {
             Ok(commands) => {
                 answers.insert(region, commands);
             }

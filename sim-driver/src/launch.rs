@@ -3,6 +3,11 @@
 //! The embedded nodes are the same `run(session, config, shutdown)` as the
 //! separate binaries and talk to the fleet only over Zenoh; they share the
 //! fleet's session, the cheapest path (docs/simulator.md, "Sessions").
+//!
+//! The warm-up runs the data-collection policy for every policy (DESIGN.md
+//! §5): the roles a policy lacks (region nodes for `none`, an upper layer
+//! for `lower`) are filled during the warm-up by warm-up-only stand-ins
+//! started here, also when the policy's own nodes are external processes.
 
 use std::sync::Arc;
 
@@ -10,15 +15,19 @@ use amod_bus::{Session, Shutdown};
 use amod_city::City;
 use amod_coverage::{NodeConfig, NodeError, NodeStats};
 use amod_deepc::{DeepcSettings, PlannerConfig, PlannerError, PlannerMode, PlannerOutput};
+use amod_lp::{LpConfig, LpError, LpStats};
 use tokio::task::JoinHandle;
 
-use crate::run::Policy;
+use crate::run::{Policy, RunSettings, Warmup};
 
 /// The embedded nodes of a run.
 #[derive(Debug, Default)]
 pub struct Embedded {
     region_nodes: Vec<JoinHandle<Result<NodeStats, NodeError>>>,
     planner: Option<JoinHandle<Result<PlannerOutput, PlannerError>>>,
+    /// Warm-up-only stand-ins.
+    warmup_planner: Option<JoinHandle<Result<PlannerOutput, PlannerError>>>,
+    lp: Option<JoinHandle<Result<LpStats, LpError>>>,
 }
 
 /// Why an embedded node failed.
@@ -30,6 +39,9 @@ pub enum EmbeddedError {
     /// The upper-layer node.
     #[error(transparent)]
     Planner(#[from] PlannerError),
+    /// The LP node.
+    #[error(transparent)]
+    Lp(#[from] LpError),
 }
 
 impl Embedded {
@@ -41,6 +53,16 @@ impl Embedded {
             if let Ok(Err(e)) = handle.await {
                 return Err(e.into());
             }
+        }
+        if let Some(handle) = self.warmup_planner
+            && let Ok(Err(e)) = handle.await
+        {
+            return Err(e.into());
+        }
+        if let Some(handle) = self.lp
+            && let Ok(Err(e)) = handle.await
+        {
+            return Err(e.into());
         }
         match self.planner {
             Some(handle) => match handle.await {
@@ -73,7 +95,57 @@ pub fn region_node_config(
         coverage,
         expect_plan,
         radius_s: city.scenario.lower.radius_s,
+        warmup_only: false,
     })
+}
+
+/// Spawns, on `session`, the warm-up-only stand-ins for the roles `policy`
+/// lacks: region nodes when it has none, a random planner when it has no
+/// upper layer. They act as the data-collection policy until the first tick
+/// without `warmup`, then fall silent. Whether the policy's own nodes are
+/// embedded or external does not matter.
+pub fn spawn_warmup(
+    session: &Session,
+    city: &Arc<City>,
+    policy: Policy,
+    fleet: &str,
+    shutdown: &Shutdown,
+) -> Embedded {
+    let mut embedded = Embedded::default();
+    if policy.expected_regions(city.partition.count()).is_empty() {
+        for region in 0..city.partition.count() as u32 {
+            let config = NodeConfig {
+                fleet: fleet.to_owned(),
+                region,
+                coverage: true,
+                expect_plan: true,
+                radius_s: city.scenario.lower.radius_s,
+                warmup_only: true,
+            };
+            embedded.region_nodes.push(tokio::spawn(amod_coverage::run(
+                session.clone(),
+                city.clone(),
+                config,
+                shutdown.clone(),
+            )));
+        }
+    }
+    if !policy.has_planner() {
+        let config = PlannerConfig {
+            fleet: fleet.to_owned(),
+            regions: city.partition.count(),
+            scenario: city.scenario.name.clone(),
+            step_s: city.scenario.upper.step_s,
+            mode: PlannerMode::Random,
+            warmup_only: true,
+        };
+        embedded.warmup_planner = Some(tokio::spawn(amod_deepc::run(
+            session.clone(),
+            config,
+            shutdown.clone(),
+        )));
+    }
+    embedded
 }
 
 /// Spawns the nodes `policy` needs on `session`; `deepc` is the DeePC
@@ -97,6 +169,16 @@ pub fn spawn(
             )));
         }
     }
+    if policy == Policy::Lp {
+        embedded.lp = Some(tokio::spawn(amod_lp::run(
+            session.clone(),
+            city.clone(),
+            LpConfig {
+                fleet: fleet.to_owned(),
+            },
+            shutdown.clone(),
+        )));
+    }
     let mode = match (policy, deepc) {
         (Policy::Random, _) => Some(PlannerMode::Random),
         (Policy::Upper | Policy::UpperLower, Some(settings)) => Some(PlannerMode::Deepc(settings)),
@@ -109,6 +191,7 @@ pub fn spawn(
             scenario: city.scenario.name.clone(),
             step_s: city.scenario.upper.step_s,
             mode,
+            warmup_only: false,
         };
         embedded.planner = Some(tokio::spawn(amod_deepc::run(
             session.clone(),
@@ -117,4 +200,51 @@ pub fn spawn(
         )));
     }
     embedded
+}
+
+impl Embedded {
+    /// Adds the nodes of `other` (e.g. the warm-up stand-ins).
+    pub fn merge(mut self, other: Embedded) -> Embedded {
+        self.region_nodes.extend(other.region_nodes);
+        self.planner = self.planner.or(other.planner);
+        self.warmup_planner = self.warmup_planner.or(other.warmup_planner);
+        self.lp = self.lp.or(other.lp);
+        self
+    }
+}
+
+/// Spawns what a run needs on `session`: the policy's own nodes when
+/// `policy_nodes` (otherwise they are external processes) and, with a
+/// collection warm-up, the warm-up stand-ins.
+pub fn spawn_for_run(
+    session: &Session,
+    city: &Arc<City>,
+    settings: &RunSettings,
+    deepc: Option<DeepcSettings>,
+    policy_nodes: bool,
+    shutdown: &Shutdown,
+) -> Embedded {
+    let own = if policy_nodes {
+        spawn(
+            session,
+            city,
+            settings.policy,
+            &settings.fleet,
+            deepc,
+            shutdown,
+        )
+    } else {
+        Embedded::default()
+    };
+    if settings.warmup == Warmup::Collection {
+        own.merge(spawn_warmup(
+            session,
+            city,
+            settings.policy,
+            &settings.fleet,
+            shutdown,
+        ))
+    } else {
+        own
+    }
 }

@@ -14,7 +14,7 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 use sim_driver::fleet::{ClockMode, FleetError};
 use sim_driver::network_report::NetworkReport;
-use sim_driver::run::{Policy, RunError, RunSettings};
+use sim_driver::run::{Policy, RunError, RunSettings, Warmup};
 
 /// The amod fleet simulator: autonomous mobility-on-demand with hierarchical
 /// vehicle repositioning (DeePC between regions, coverage control inside them).
@@ -112,6 +112,11 @@ struct RunArgs {
     /// mean of the last T_ini steps, from the past only).
     #[arg(long, default_value = "oracle", value_parser = parse_forecast, value_name = "KIND")]
     forecast: ForecastChoice,
+    /// What controls the fleet during the warm-up before the evaluation
+    /// window: `collection`, the data-collection policy (random transfer
+    /// ratios and coverage), identical for every policy; or `idle`, nothing.
+    #[arg(long, value_enum, default_value = "collection")]
+    warmup: Warmup,
     /// Zenoh session. Without --connect/--listen/--config every node runs
     /// inside this process on one isolated session; with them, the policy's
     /// nodes are external processes reached through the given endpoints.
@@ -255,9 +260,6 @@ async fn run(args: &RunArgs) -> anyhow::Result<()> {
     if !(args.startup_timeout.is_finite() && args.startup_timeout >= 0.0) {
         anyhow::bail!("--startup-timeout must be a number of seconds");
     }
-    if !args.policy.is_available() {
-        return Err(RunError::Unavailable(args.policy.name()).into());
-    }
     if args.vehicles == Some(0) {
         anyhow::bail!("--vehicles must be at least 1");
     }
@@ -279,6 +281,7 @@ async fn run(args: &RunArgs) -> anyhow::Result<()> {
             ForecastChoice::Noisy(snr_db) => sim_driver::fleet::Forecast::Noisy { snr_db },
             _ => sim_driver::fleet::Forecast::Oracle,
         },
+        warmup: args.warmup,
     };
     let (trigger, shutdown) = Shutdown::new();
     amod_bus::trigger_on_signals(trigger.clone());
@@ -303,26 +306,22 @@ async fn run(args: &RunArgs) -> anyhow::Result<()> {
             None
         };
     let session = args.zenoh.open().await?;
-    // Without external endpoints the policy's nodes run here, on this session.
-    let embedded = (!args.zenoh.is_external()).then(|| {
-        sim_driver::launch::spawn(
-            &session,
-            &city,
-            settings.policy,
-            &settings.fleet,
-            deepc.clone(),
-            &shutdown,
-        )
-    });
+    // Without external endpoints the policy's nodes run here, on this
+    // session; the warm-up's stand-ins always do.
+    let embedded = sim_driver::launch::spawn_for_run(
+        &session,
+        &city,
+        &settings,
+        deepc.clone(),
+        !args.zenoh.is_external(),
+        &shutdown,
+    );
     let mut progress =
         progress_printer(format!("{} seed {}", settings.policy.name(), settings.seed));
     let result =
         sim_driver::run::run(&session, city.clone(), &settings, shutdown, &mut progress).await;
     trigger.trigger();
-    let planner = match embedded {
-        Some(embedded) => embedded.join().await?,
-        None => None,
-    };
+    let planner = embedded.join().await?;
     let _ = session.close().await;
     let (mut report, sim) = result?;
     if let Some(planner) = planner {

@@ -55,11 +55,6 @@ impl Policy {
         }
     }
 
-    /// Whether this build can run it.
-    pub fn is_available(self) -> bool {
-        !matches!(self, Policy::Lp)
-    }
-
     /// Region nodes whose answers the fleet waits for at every tick.
     pub fn expected_regions(self, regions: usize) -> Vec<u32> {
         match self {
@@ -74,6 +69,24 @@ impl Policy {
     pub fn has_planner(self) -> bool {
         matches!(self, Policy::Upper | Policy::UpperLower | Policy::Random)
     }
+}
+
+/// What controls the fleet during the warm-up that precedes the window.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, Serialize)]
+pub enum Warmup {
+    /// The data-collection policy (random transfer ratios and coverage
+    /// control), the same for every policy (DESIGN.md §5): every policy
+    /// starts the window from the same fleet state, and DeePC's past is
+    /// real data.
+    #[default]
+    #[value(name = "collection")]
+    #[serde(rename = "collection")]
+    Collection,
+    /// Nothing: the fleet drifts uncontrolled until the window (targets of
+    /// that time are ignored).
+    #[value(name = "idle")]
+    #[serde(rename = "idle")]
+    Idle,
 }
 
 /// One run's settings besides the city.
@@ -93,6 +106,8 @@ pub struct RunSettings {
     pub startup_timeout: Duration,
     /// The forecast the fleet publishes.
     pub forecast: crate::fleet::Forecast,
+    /// What controls the fleet during the warm-up.
+    pub warmup: Warmup,
 }
 
 /// What a run prints with `--json`. Timing keys are `wall_s` and those
@@ -108,6 +123,8 @@ pub struct RunReport {
     pub seed: u64,
     /// Fleet size.
     pub vehicles: usize,
+    /// What controlled the warm-up.
+    pub warmup: Warmup,
     /// Requests issued in the window.
     pub requests: u64,
     /// Of them, matched.
@@ -170,11 +187,6 @@ pub struct RunReport {
 /// Why a run cannot be done.
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
-    /// The policy is not in this build yet.
-    #[error(
-        "policy `{0}` is not available yet (available: none, lower, upper, upper+lower, random); see the project's issues"
-    )]
-    Unavailable(&'static str),
     /// The fleet node failed.
     #[error(transparent)]
     Fleet(#[from] FleetError),
@@ -201,9 +213,9 @@ pub fn prepare(city: &Arc<City>, settings: &RunSettings) -> (Simulator, FleetCon
         seed: settings.seed,
         mode: settings.mode,
         expected_regions: settings.policy.expected_regions(city.partition.count()),
-        // Until the data-collection policy exists, the warm-up is the same
-        // uncontrolled fleet for every policy.
         control_from_s: city.scenario.window().0,
+        collection_warmup: settings.warmup == Warmup::Collection,
+        expect_lp: settings.policy == Policy::Lp,
         end_s: end,
         startup_timeout: settings.startup_timeout,
         expect_planner: settings.policy.has_planner(),
@@ -221,9 +233,6 @@ pub async fn run(
     shutdown: Shutdown,
     progress: Progress<'_>,
 ) -> Result<(RunReport, Simulator), RunError> {
-    if !settings.policy.is_available() {
-        return Err(RunError::Unavailable(settings.policy.name()));
-    }
     let (mut sim, config, offered_load) = prepare(&city, settings);
     let stats = fleet::run(session, &mut sim, &config, shutdown, progress).await?;
     Ok((report(&city, settings, &sim, &stats, offered_load), sim))
@@ -244,6 +253,7 @@ pub fn report(
         policy: settings.policy.name(),
         seed: settings.seed,
         vehicles: settings.vehicles,
+        warmup: settings.warmup,
         requests: summary.requests,
         answered: summary.answered,
         cancelled: summary.cancelled,

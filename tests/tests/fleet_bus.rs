@@ -9,7 +9,7 @@ use amod_bus::{Session, Shutdown};
 use amod_city::{City, Scenario};
 use amod_tests::workspace_file;
 use sim_driver::fleet::{self, ClockMode, FleetError, FleetStats};
-use sim_driver::run::{self as runs, Policy, RunSettings};
+use sim_driver::run::{self as runs, Policy, RunSettings, Warmup};
 use sim_driver::stand_in::{self, Behaviour};
 
 /// The built-in city with a short time frame: 10 min warm-up, 30 min window.
@@ -56,6 +56,7 @@ fn settings(fleet: &str, timeout: Duration) -> RunSettings {
         fleet: fleet.to_owned(),
         startup_timeout: Duration::from_secs(10),
         forecast: Default::default(),
+        warmup: Warmup::Idle,
     }
 }
 

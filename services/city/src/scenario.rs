@@ -491,6 +491,16 @@ impl Scenario {
                 ),
             ));
         }
+        let steps = self.time.warmup_s / u.step_s;
+        if (steps - steps.round()).abs() > 1e-9 {
+            return Err(invalid(
+                "time.warmup_s",
+                format!(
+                    "must be a whole number of upper steps (upper.step_s = {} s), so that control starts at a step (got {})",
+                    u.step_s, self.time.warmup_s
+                ),
+            ));
+        }
         for (key, value) in [
             ("upper.t_d", u.t_d),
             ("upper.t_ini", u.t_ini),
@@ -615,6 +625,7 @@ mod tests {
             ("[matching]\npool_s = nan", "matching.pool_s"),
             ("[upper]\nstep_s = 45.0", "upper.step_s"),
             ("[upper]\nt_d = 20", "upper.t_d"),
+            ("[time]\nwarmup_s = 900.0", "time.warmup_s"),
             ("[network]\nsource = \"graphml\"", "network.graphml"),
             ("[demand]\nsource = \"od\"", "demand.od_file"),
             (

@@ -7,6 +7,12 @@
 //! nearest node of region J, and a vehicle that becomes empty in the region
 //! during the step goes to J with probability `θ^{IJ}_k`.
 //!
+//! During a run's warm-up (ticks with `warmup = true`) every region node
+//! acts as the data-collection policy, whatever its configuration: coverage
+//! on, and the plan awaited and carried out. A node configured
+//! [`NodeConfig::warmup_only`] stands in for a policy without region nodes:
+//! it serves the warm-up and falls silent at the first tick after it.
+//!
 //! A tick is handled once the node holds the tick, its region's snapshot and
 //! the request events of that tick (and, at an upper step when a plan is
 //! expected, the plan), whatever order they arrived in. Messages are
@@ -40,6 +46,21 @@ pub struct NodeConfig {
     pub expect_plan: bool,
     /// r of the r-limited cells, seconds of travel.
     pub radius_s: f64,
+    /// Serve only the warm-up (as the data-collection policy), then fall
+    /// silent: for policies that have no region nodes of their own.
+    pub warmup_only: bool,
+}
+
+impl NodeConfig {
+    /// Whether coverage targets are given at `tick`.
+    fn covers(&self, tick: &Tick) -> bool {
+        self.coverage || tick.warmup
+    }
+
+    /// Whether the plan is awaited and carried out at `tick`.
+    fn plans(&self, tick: &Tick) -> bool {
+        self.expect_plan || tick.warmup
+    }
 }
 
 /// Why the node stopped.
@@ -74,6 +95,8 @@ pub struct NodeStats {
     pub stale: u64,
     /// Live mode: incomplete ticks given up for a later complete one.
     pub skipped: u64,
+    /// Ticks left unanswered by a warm-up-only node after the warm-up.
+    pub after_warmup: u64,
 }
 
 /// The request counts of the upper step in progress.
@@ -237,7 +260,7 @@ impl State {
             return None;
         }
         if tick.upper_due
-            && self.config.expect_plan
+            && self.config.plans(tick)
             && !self.plans.contains_key(&(tick.upper_step + 1))
         {
             return None;
@@ -253,10 +276,14 @@ impl State {
         let here = self.config.region;
         let mut commands: Vec<Command> = Vec::new();
         let mut taken: Vec<u32> = Vec::new();
+        if !self.config.plans(&tick) {
+            // Control without an upper layer (after a warm-up that had one).
+            self.plan = None;
+        }
         if tick.upper_due {
-            self.plan = self
-                .plans
-                .remove(&(tick.upper_step + 1))
+            let plan = self.plans.remove(&(tick.upper_step + 1));
+            self.plan = plan
+                .filter(|_| self.config.plans(&tick))
                 .map(|p| self.region_plan(&p));
             self.plans.retain(|&step, _| step > tick.upper_step + 1);
             if let Some(plan) = self.plan.clone() {
@@ -267,7 +294,7 @@ impl State {
             commands.extend(self.newly_empty_transfers(&tick, &snapshot, &plan, &commands));
         }
         taken.extend(commands.iter().map(|c| c.0));
-        if self.config.coverage {
+        if self.config.covers(&tick) {
             commands.extend(self.coverage_targets(&snapshot, &taken));
         }
         let targets = commands
@@ -485,12 +512,26 @@ pub async fn run(
         rejections: rejections.clone(),
         stats: NodeStats::default(),
     };
+    // A warm-up-only node, once the warm-up is over.
+    let mut retired = false;
     tracing::info!(region = state.config.region, "region node up");
     loop {
         tokio::select! {
             tick = clock.recv() => {
                 let Some(tick) = tick else { break };
-                if tick.message.seq <= state.reported {
+                if state.config.warmup_only && !tick.message.warmup {
+                    if !retired {
+                        retired = true;
+                        tracing::info!(region = state.config.region, "warm-up over: the stand-in falls silent");
+                        state.ticks.clear();
+                        state.snapshots.clear();
+                        state.events.clear();
+                        state.plans.clear();
+                    }
+                    state.stats.after_warmup += 1;
+                } else if retired {
+                    // A late warm-up tick (live mode): nothing to do any more.
+                } else if tick.message.seq <= state.reported {
                     state.stats.stale += 1;
                 } else {
                     state.ticks.insert(tick.message.seq, tick.message);
@@ -501,6 +542,7 @@ pub async fn run(
                 let snapshot = snapshot.message;
                 match state.check_snapshot(&snapshot) {
                     Err(reason) => state.rejections.count(format!("region/{}/vehicles: {reason}", state.config.region)),
+                    Ok(()) if retired => {}
                     Ok(()) if snapshot.tick_seq <= state.reported => state.stats.stale += 1,
                     Ok(()) => { state.snapshots.insert(snapshot.tick_seq, snapshot); }
                 }
@@ -508,7 +550,8 @@ pub async fn run(
             events = requests.recv() => {
                 let Some(events) = events else { break };
                 let mut events = events.message;
-                if events.tick_seq <= state.reported {
+                if retired {
+                } else if events.tick_seq <= state.reported {
                     state.stats.stale += 1;
                 } else {
                     state.clean_events(&mut events);
@@ -520,8 +563,7 @@ pub async fn run(
                 let plan = plan.message;
                 match state.check_plan(&plan) {
                     Err(reason) => state.rejections.count(format!("plan: {reason}")),
-                    // Without an upper layer in the run, plans are not ours to apply.
-                    Ok(()) if !state.config.expect_plan => state.stats.stale += 1,
+                    Ok(()) if retired => {}
                     // A plan for a step already in force is too late; the first plan of a step wins.
                     Ok(()) if state.plan.as_ref().is_some_and(|p| plan.step <= p.step) || state.plans.contains_key(&plan.step) => state.stats.stale += 1,
                     Ok(()) => { state.plans.insert(plan.step, plan); }

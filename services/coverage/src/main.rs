@@ -13,7 +13,9 @@ use clap::Parser;
 /// The amod region node: every tick, coverage targets for the idle vehicles
 /// of one region (r-limited graph Voronoi cells, demand-weighted 1-median);
 /// every upper step, the region's report; and the upper layer's transfers,
-/// when a plan is in force. Runs until SIGINT or SIGTERM.
+/// when a plan is in force. During a run's warm-up it acts as the
+/// data-collection policy (coverage and the plan), whatever its flags.
+/// Runs until SIGINT or SIGTERM.
 #[derive(Debug, Parser)]
 #[command(name = "amod-coverage", version, about, long_about = None)]
 struct Args {
@@ -36,6 +38,10 @@ struct Args {
     /// Wait for the upper layer's plan at every upper step before answering.
     #[arg(long)]
     expect_plan: bool,
+    /// Serve only a run's warm-up, as the data-collection policy, then fall
+    /// silent (stands in for a policy without region nodes, e.g. `none`).
+    #[arg(long)]
+    warmup_only: bool,
     /// r of the r-limited cells, seconds of travel (default: the scenario's lower.radius_s).
     #[arg(long, value_name = "SECONDS")]
     radius: Option<f64>,
@@ -57,6 +63,7 @@ async fn run(args: Args) -> anyhow::Result<()> {
         coverage: !args.no_coverage,
         expect_plan: args.expect_plan,
         radius_s,
+        warmup_only: args.warmup_only,
     };
     let session = args.zenoh.open().await?;
     let (trigger, shutdown) = Shutdown::new();

@@ -49,6 +49,7 @@ fn settings(fleet: &str) -> RunSettings {
         fleet: fleet.to_owned(),
         startup_timeout: Duration::from_secs(60),
         forecast: Default::default(),
+        warmup: Default::default(),
     }
 }
 
@@ -83,8 +84,14 @@ async fn separate_processes_give_the_embedded_metrics() {
         Err(e) => panic!("{e}"),
     };
     let (trigger, shutdown) = Shutdown::new();
-    let embedded =
-        sim_driver::launch::spawn(&session, &city, Policy::Lower, &fleet, None, &shutdown);
+    let embedded = sim_driver::launch::spawn_for_run(
+        &session,
+        &city,
+        &settings(&fleet),
+        None,
+        true,
+        &shutdown,
+    );
     let result = sim_driver::run::run(
         &session,
         city.clone(),
@@ -140,6 +147,15 @@ async fn separate_processes_give_the_embedded_metrics() {
         }
     }
     let (trigger, shutdown) = Shutdown::new();
+    // The warm-up's upper layer (`lower` has none) runs with the fleet.
+    let stand_ins = sim_driver::launch::spawn_for_run(
+        &session,
+        &city,
+        &settings(&fleet),
+        None,
+        false,
+        &shutdown,
+    );
     let result = sim_driver::run::run(
         &session,
         city.clone(),
@@ -149,6 +165,7 @@ async fn separate_processes_give_the_embedded_metrics() {
     )
     .await;
     trigger.trigger();
+    assert!(stand_ins.join().await.is_ok());
     let _ = session.close().await;
     drop(nodes);
     let (process_report, _) = match result {

@@ -13,6 +13,12 @@
 //!   steps, the forecast for steps k+1..k+N and `e_k`; until `T_ini` steps
 //!   are recorded, or when a solve fails, the plan moves nobody.
 //!
+//! During a run's warm-up (the tick ending step k has `warmup = true`) the
+//! plan for step k+1 is random whatever the mode, so that in deepc mode the
+//! past `u_ini, w_ini, y_ini` is real data of the data-collection policy, as
+//! the Hankel matrices are. A node configured [`PlannerConfig::warmup_only`]
+//! stands in for a policy without an upper layer: it plans the warm-up only.
+//!
 //! Every step's `(u, w, y, e)` is recorded ([`data::CollectedData`]); in
 //! deepc mode the rolling window is also kept in a file, so that a restarted
 //! node resumes where it stopped.
@@ -50,6 +56,8 @@ pub struct PlannerConfig {
     pub step_s: f64,
     /// How plans are made.
     pub mode: PlannerMode,
+    /// Plan only during a run's warm-up, then fall silent.
+    pub warmup_only: bool,
 }
 
 /// How the node makes its plans.
@@ -314,6 +322,8 @@ pub async fn run(
     let mut seed = 0u64;
     let mut by_step: BTreeMap<u64, BTreeMap<u32, RegionReport>> = BTreeMap::new();
     let mut forecast_for: BTreeMap<u64, DemandForecast> = BTreeMap::new();
+    // Whether the tick that ends each upper step belongs to a warm-up.
+    let mut warmup_at: BTreeMap<u64, bool> = BTreeMap::new();
     let mut window = load_window(&config);
     window.fleet = config.fleet.clone();
     let mut output = PlannerOutput {
@@ -325,7 +335,12 @@ pub async fn run(
     loop {
         tokio::select! {
             tick = clock.recv() => match tick {
-                Some(t) => seed = t.message.run_seed,
+                Some(t) => {
+                    seed = t.message.run_seed;
+                    if t.message.upper_due {
+                        warmup_at.insert(t.message.upper_step, t.message.warmup);
+                    }
+                }
                 None => break,
             },
             report = reports.recv() => {
@@ -358,9 +373,20 @@ pub async fn run(
             if reports_k.len() < r {
                 break;
             }
+            // The tick is needed to know who plans; in live mode a lost
+            // tick is inferred from the next one seen.
+            let Some(warmup) = warmup_at.range(step..).next().map(|(_, &w)| w) else {
+                break;
+            };
+            if config.warmup_only && !warmup {
+                // The warm-up is over: the policy under test has no upper layer.
+                by_step.clear();
+                forecast_for.clear();
+                break;
+            }
             let deepc = match &config.mode {
-                PlannerMode::Deepc(settings) => Some(settings),
-                PlannerMode::Random => None,
+                PlannerMode::Deepc(settings) if !warmup => Some(settings),
+                _ => None,
             };
             // DeePC needs the forecast of the next steps.
             let published = deepc.is_some_and(|d| d.forecast == ForecastSource::Published);
@@ -390,6 +416,10 @@ pub async fn run(
             output.data.steps.push(recorded.clone());
             window.past.push(recorded);
             window.last_step = step;
+            if let PlannerMode::Deepc(settings) = &config.mode {
+                let excess = window.past.len().saturating_sub(settings.t_ini);
+                window.past.drain(..excess);
+            }
             let (theta, u_next, status, solve_us) = match deepc {
                 None => {
                     let mut rng =
@@ -399,8 +429,6 @@ pub async fn run(
                     (theta, u, v1::SolverStatus::Solved, 0)
                 }
                 Some(settings) => {
-                    let excess = window.past.len().saturating_sub(settings.t_ini);
-                    window.past.drain(..excess);
                     let forecast = match settings.forecast {
                         ForecastSource::Published => {
                             forecast_for.remove(&(step + 1)).unwrap_or_default()
@@ -413,10 +441,11 @@ pub async fn run(
                     deepc_plan(settings, &window.past, &forecast, &e)
                 }
             };
-            if deepc.is_none() {
+            if matches!(config.mode, PlannerMode::Random) {
                 // Random mode keeps no window.
                 window.past.clear();
             }
+            warmup_at.retain(|&s, _| s > step);
             let plan = TransferPlan {
                 step: step + 1,
                 regions: r as u32,

@@ -12,8 +12,9 @@ use clap::Parser;
 
 /// The amod upper-layer node: at every upper step, from the region reports
 /// and the demand forecast, the DeePC transfer plan for the next step (or,
-/// with --random, random ratios for data collection). Runs until SIGINT or
-/// SIGTERM.
+/// with --random, random ratios for data collection). During a run's warm-up
+/// it plans random ratios whatever its mode, so that its past is real
+/// data-collection data. Runs until SIGINT or SIGTERM.
 #[derive(Debug, Parser)]
 #[command(name = "amod-deepc", version, about, long_about = None)]
 struct Args {
@@ -24,11 +25,15 @@ struct Args {
     #[arg(long, value_name = "DIR", env = "AMOD_DATA_DIR")]
     data_dir: Option<PathBuf>,
     /// Collected data (from `amod-sim collect`); required unless --random.
-    #[arg(long, value_name = "FILE", required_unless_present = "random")]
+    #[arg(long, value_name = "FILE", required_unless_present_any = ["random", "warmup_only"])]
     data: Option<PathBuf>,
     /// Plan random ratios (the data-collection policy) instead of DeePC.
     #[arg(long)]
     random: bool,
+    /// Serve only a run's warm-up (random plans), then fall silent: stands
+    /// in for a policy without an upper layer (e.g. `lower`). Implies --random.
+    #[arg(long)]
+    warmup_only: bool,
     /// α of the objective (default: the scenario's upper.alpha).
     #[arg(long)]
     alpha: Option<f64>,
@@ -51,7 +56,7 @@ async fn run(args: Args) -> anyhow::Result<()> {
     let city = City::load(&scenario, args.data_dir.as_deref())
         .with_context(|| format!("cannot load the city of {}", args.scenario.display()))?;
     let u = &scenario.upper;
-    let mode = if args.random {
+    let mode = if args.random || args.warmup_only {
         PlannerMode::Random
     } else {
         let path = args
@@ -73,6 +78,7 @@ async fn run(args: Args) -> anyhow::Result<()> {
         scenario: scenario.name.clone(),
         step_s: u.step_s,
         mode,
+        warmup_only: args.warmup_only,
     };
     let session = args.zenoh.open().await?;
     let (trigger, shutdown) = Shutdown::new();

@@ -10,7 +10,7 @@ use amod_deepc::data::Step;
 use amod_deepc::{DeepcSettings, PlannerConfig, PlannerMode, Window};
 use amod_deepc_core::{Dims, Model, Sample, Weights};
 use amod_proto::Keys;
-use amod_proto::v1::{DemandForecast, RegionReport, SolverStatus, TransferPlan};
+use amod_proto::v1::{DemandForecast, RegionReport, SolverStatus, Tick, TransferPlan};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -50,8 +50,9 @@ fn steps(n: usize) -> Vec<Step> {
         .collect()
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn restarted_node_resumes_from_its_window() {
+/// The plan the node publishes after a window saved at step 10 and the
+/// reports of step 11, the tick ending step 11 carrying `warmup`.
+async fn plan_after_resume(warmup: bool) -> (TransferPlan, Window, u64) {
     let data = steps(300);
     let samples: Vec<Sample> = data
         .iter()
@@ -78,8 +79,9 @@ async fn restarted_node_resumes_from_its_window() {
         Ok(m) => Arc::new(m),
         Err(e) => panic!("{e}"),
     };
-    let fleet = format!("resume-{}", std::process::id());
-    let file = std::env::temp_dir().join(format!("amod-window-{}.json", std::process::id()));
+    let fleet = format!("resume-{}-{warmup}", std::process::id());
+    let file =
+        std::env::temp_dir().join(format!("amod-window-{}-{warmup}.json", std::process::id()));
     // The window a previous life of the node left: steps 7..=10 taken.
     let saved = Window {
         fleet: fleet.clone(),
@@ -117,6 +119,7 @@ async fn restarted_node_resumes_from_its_window() {
             window_file: Some(file.clone()),
             forecast: amod_deepc::ForecastSource::Published,
         }),
+        warmup_only: false,
     };
     let node = tokio::spawn(amod_deepc::run(session.clone(), config, shutdown));
     // Wait for the node's token.
@@ -156,6 +159,17 @@ async fn restarted_node_resumes_from_its_window() {
         requests_to: next.iter().flat_map(|s| s.w_d.clone()).collect(),
     };
     let _ = amod_bus::put(&session, &keys.forecast(), &forecast).await;
+    let tick = Tick {
+        seq: 220,
+        sim_time_ms: 11 * 600_000,
+        lower_due: true,
+        upper_due: true,
+        upper_step: 11,
+        run_seed: SEED,
+        lockstep: true,
+        warmup,
+    };
+    let _ = amod_bus::put(&session, &keys.clock(), &tick).await;
     for region in 0..R as u32 {
         let _ = amod_bus::put(
             &session,
@@ -168,15 +182,11 @@ async fn restarted_node_resumes_from_its_window() {
         Ok(Some(p)) => p.message,
         other => panic!("no plan: {other:?}"),
     };
-    // The first plan is for step 12, solved: the window was full from the file.
-    assert_eq!(plan.step, 12);
-    assert_eq!(plan.status, SolverStatus::Solved as i32);
     trigger.trigger();
     let output = match node.await {
         Ok(Ok(o)) => o,
         other => panic!("{other:?}"),
     };
-    assert_eq!(output.plans, 1);
     let after: Window = match std::fs::read_to_string(&file)
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok())
@@ -184,8 +194,37 @@ async fn restarted_node_resumes_from_its_window() {
         Some(w) => w,
         None => panic!("the window file is gone"),
     };
-    assert_eq!(after.last_step, 11);
-    assert_eq!(after.past.len(), 4);
     let _ = std::fs::remove_file(&file);
     let _ = session.close().await;
+    (plan, after, output.plans)
+}
+
+const SEED: u64 = 7;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn restarted_node_resumes_from_its_window() {
+    let (plan, after, plans) = plan_after_resume(false).await;
+    // The first plan is for step 12, solved: the window was full from the file.
+    assert_eq!(plan.step, 12);
+    assert_eq!(plan.status, SolverStatus::Solved as i32);
+    assert_eq!(plans, 1);
+    assert_eq!(after.last_step, 11);
+    assert_eq!(after.past.len(), 4);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn during_a_warmup_a_deepc_node_plans_random_ratios_and_keeps_its_past() {
+    let (plan, after, _) = plan_after_resume(true).await;
+    let mut rng = amod_city::rng::stream(SEED, "random-plan/12");
+    let expected = amod_deepc::random_ratios(&mut rng, R);
+    assert_eq!(plan.step, 12);
+    assert_eq!(plan.ratios, expected, "the data-collection ratios");
+    // The past stays, T_ini steps long, for the first DeePC plan after the warm-up.
+    assert_eq!(after.last_step, 11);
+    assert_eq!(after.past.len(), 4);
+    // u = θ · e_11 row-wise, e_11 from the reports of step 11.
+    let e = &steps(300)[104].e;
+    for (k, u) in plan.optimum.iter().enumerate() {
+        assert!((u - expected[k] * e[k / R]).abs() < 1e-9, "u[{k}] = {u}");
+    }
 }
