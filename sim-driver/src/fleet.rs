@@ -193,7 +193,7 @@ pub struct FleetStats {
 }
 
 /// A progress callback: simulated time and the end.
-pub type Progress<'a> = &'a mut dyn FnMut(f64, f64);
+pub type Progress<'a> = &'a mut (dyn FnMut(f64, f64) + Send);
 
 fn status(s: Status) -> v1::VehicleStatus {
     match s {

@@ -18,7 +18,8 @@ use amod_deepc::{DeepcSettings, PlannerConfig, PlannerError, PlannerMode, Planne
 use amod_lp::{LpConfig, LpError, LpStats};
 use tokio::task::JoinHandle;
 
-use crate::run::{Policy, RunSettings, Warmup};
+use crate::run::{self as runs, Policy, RunError, RunReport, RunSettings, Warmup};
+use amod_sim_core::Simulator;
 
 /// The embedded nodes of a run.
 #[derive(Debug, Default)]
@@ -247,4 +248,39 @@ pub fn spawn_for_run(
     } else {
         own
     }
+}
+
+/// Why a run with its nodes failed.
+#[derive(Debug, thiserror::Error)]
+pub enum LaunchError {
+    /// The fleet.
+    #[error(transparent)]
+    Run(#[from] RunError),
+    /// A node.
+    #[error(transparent)]
+    Node(#[from] EmbeddedError),
+}
+
+/// One run on `session`: spawns what it needs ([`spawn_for_run`]), runs the
+/// fleet, stops the nodes; the report carries `sum_u` when an embedded
+/// upper layer planned.
+pub async fn run_with_nodes(
+    session: &Session,
+    city: &Arc<City>,
+    settings: &RunSettings,
+    deepc: Option<DeepcSettings>,
+    policy_nodes: bool,
+    shutdown: Shutdown,
+    progress: crate::fleet::Progress<'_>,
+) -> Result<(RunReport, Simulator), LaunchError> {
+    let (trigger, nodes_stop) = Shutdown::new();
+    let embedded = spawn_for_run(session, city, settings, deepc, policy_nodes, &nodes_stop);
+    let result = runs::run(session, city.clone(), settings, shutdown, progress).await;
+    trigger.trigger();
+    let planner = embedded.join().await;
+    let (mut report, sim) = result?;
+    if let Some(planner) = planner? {
+        report.sum_u = Some(runs::sum_u(city, &planner.log));
+    }
+    Ok((report, sim))
 }

@@ -3,6 +3,7 @@
 //! stand-in region node for tests and benchmarks.
 
 pub mod collect;
+pub mod experiment;
 pub mod fleet;
 pub mod launch;
 pub mod network_report;

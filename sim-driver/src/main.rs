@@ -12,7 +12,9 @@ use amod_bus::{Shutdown, ZenohArgs};
 use amod_city::{City, Scenario};
 use anyhow::Context;
 use clap::{Parser, Subcommand};
+use sim_driver::experiment::{ExperimentConfig, ExperimentError};
 use sim_driver::fleet::{ClockMode, FleetError};
+use sim_driver::launch::LaunchError;
 use sim_driver::network_report::NetworkReport;
 use sim_driver::run::{Policy, RunError, RunSettings, Warmup};
 
@@ -37,6 +39,115 @@ enum Command {
     Collect(CollectArgs),
     /// Measure the simulator's speed (release build recommended).
     Bench(bench::BenchArgs),
+    /// Reproduce the paper's Table: upper + lower, upper only, lower only,
+    /// no control, LP and no control with 1.5× the fleet, over several
+    /// seeds (same fleet and requests per seed), into DIR/table.md,
+    /// DIR/table.csv and DIR/runs.csv.
+    Experiment(ExperimentArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct ExperimentArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    /// Directory for the results (created if needed).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Seeds: `A..B` (inclusive) or a comma list (default: the scenario's).
+    #[arg(long, value_parser = parse_seeds, value_name = "SEEDS")]
+    seeds: Option<Seeds>,
+    /// Runs at a time (each run uses about one core).
+    #[arg(long, default_value_t = 2, value_name = "N")]
+    jobs: usize,
+    /// α of the DeePC objective (default: the scenario's upper.alpha).
+    #[arg(long)]
+    alpha: Option<f64>,
+}
+
+/// A list of seeds (one clap value).
+#[derive(Debug, Clone)]
+struct Seeds(Vec<u64>);
+
+fn parse_seeds(text: &str) -> Result<Seeds, String> {
+    let bad = || {
+        format!("bad seeds {text:?}: use A..B (inclusive, e.g. 1..5) or a comma list (e.g. 1,3,7)")
+    };
+    let seeds: Vec<u64> = if let Some((a, b)) = text.split_once("..") {
+        let (a, b): (u64, u64) = (
+            a.trim().parse().map_err(|_| bad())?,
+            b.trim().parse().map_err(|_| bad())?,
+        );
+        if a > b {
+            return Err(bad());
+        }
+        (a..=b).collect()
+    } else {
+        text.split(',')
+            .map(|s| s.trim().parse().map_err(|_| bad()))
+            .collect::<Result<_, _>>()?
+    };
+    if seeds.is_empty() {
+        return Err(bad());
+    }
+    Ok(Seeds(seeds))
+}
+
+async fn experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
+    if args.jobs == 0 {
+        anyhow::bail!("--jobs must be at least 1");
+    }
+    let city = Arc::new(args.scenario.load()?);
+    let seeds = args
+        .seeds
+        .clone()
+        .map_or_else(|| city.scenario.seeds.clone(), |s| s.0);
+    let (trigger, shutdown) = Shutdown::new();
+    amod_bus::trigger_on_signals(trigger);
+    let started = std::time::Instant::now();
+    let mut progress = progress_printer("collecting data for DeePC".into());
+    let data = sim_driver::collect::cached_or_collect(
+        &city.scenario,
+        args.scenario.data_dir.as_deref(),
+        shutdown.clone(),
+        &mut progress,
+    )
+    .await?;
+    let alpha = args.alpha.unwrap_or(city.scenario.upper.alpha);
+    let deepc = sim_driver::collect::deepc_settings(&city, &data, alpha)?;
+    eprintln!(
+        "DeePC model ready after {:.1} s; {} runs ({} rows × {} seeds), {} at a time",
+        started.elapsed().as_secs_f64(),
+        sim_driver::experiment::ROWS.len() * seeds.len(),
+        sim_driver::experiment::ROWS.len(),
+        seeds.len(),
+        args.jobs
+    );
+    let config = ExperimentConfig {
+        seeds,
+        jobs: args.jobs,
+        out: args.out.clone(),
+        deepc,
+    };
+    let mut on_done = |o: &sim_driver::experiment::RunOutcome, done: usize, total: usize| {
+        eprintln!(
+            "[{done}/{total}] {} seed {}: answer rate {:.2} %, wait {:.1} s ({:.1} s)",
+            sim_driver::experiment::ROWS[o.row].label,
+            o.seed,
+            100.0 * o.report.answer_rate,
+            o.report.mean_wait_s,
+            o.report.wall_s
+        );
+    };
+    let outcomes = sim_driver::experiment::run_all(&city, &config, shutdown, &mut on_done).await?;
+    sim_driver::experiment::write_tables(&config.out, &city.scenario.name, &outcomes)?;
+    let table = std::fs::read_to_string(config.out.join("table.md"))?;
+    print!("{table}");
+    eprintln!(
+        "done in {:.1} s; results in {}",
+        started.elapsed().as_secs_f64(),
+        config.out.display()
+    );
+    Ok(())
 }
 
 #[derive(Debug, Clone, clap::Args)]
@@ -225,7 +336,7 @@ fn network(args: &NetworkArgs) -> anyhow::Result<()> {
 }
 
 /// A progress line on stderr, when it is a terminal.
-fn progress_printer(label: String) -> impl FnMut(f64, f64) {
+fn progress_printer(label: String) -> impl FnMut(f64, f64) + Send {
     let terminal = std::io::stderr().is_terminal();
     let mut last = -1i64;
     move |now, end| {
@@ -284,7 +395,7 @@ async fn run(args: &RunArgs) -> anyhow::Result<()> {
         warmup: args.warmup,
     };
     let (trigger, shutdown) = Shutdown::new();
-    amod_bus::trigger_on_signals(trigger.clone());
+    amod_bus::trigger_on_signals(trigger);
     // DeePC needs collected data: cached, or collected first.
     let deepc =
         if matches!(args.policy, Policy::Upper | Policy::UpperLower) && !args.zenoh.is_external() {
@@ -306,27 +417,22 @@ async fn run(args: &RunArgs) -> anyhow::Result<()> {
             None
         };
     let session = args.zenoh.open().await?;
+    let mut progress =
+        progress_printer(format!("{} seed {}", settings.policy.name(), settings.seed));
     // Without external endpoints the policy's nodes run here, on this
     // session; the warm-up's stand-ins always do.
-    let embedded = sim_driver::launch::spawn_for_run(
+    let result = sim_driver::launch::run_with_nodes(
         &session,
         &city,
         &settings,
-        deepc.clone(),
+        deepc,
         !args.zenoh.is_external(),
-        &shutdown,
-    );
-    let mut progress =
-        progress_printer(format!("{} seed {}", settings.policy.name(), settings.seed));
-    let result =
-        sim_driver::run::run(&session, city.clone(), &settings, shutdown, &mut progress).await;
-    trigger.trigger();
-    let planner = embedded.join().await?;
+        shutdown,
+        &mut progress,
+    )
+    .await;
     let _ = session.close().await;
-    let (mut report, sim) = result?;
-    if let Some(planner) = planner {
-        report.sum_u = Some(sim_driver::run::sum_u(&city, &planner.log));
-    }
+    let (report, sim) = result?;
     if let Some(dir) = &args.out {
         sim_driver::run::write_series(dir, &sim)
             .with_context(|| format!("cannot write the time series into {}", dir.display()))?;
@@ -367,12 +473,19 @@ fn main() -> ExitCode {
                 Command::Run(args) => run(args).await,
                 Command::Collect(args) => collect(args).await,
                 Command::Bench(args) => bench::run(args).await,
+                Command::Experiment(args) => experiment(args).await,
             }
         },
         |error: &anyhow::Error| {
-            let interrupted = error
-                .downcast_ref::<RunError>()
-                .is_some_and(|e| matches!(e, RunError::Fleet(FleetError::Interrupted { .. })));
+            let interrupted =
+                |e: &RunError| matches!(e, RunError::Fleet(FleetError::Interrupted { .. }));
+            let interrupted = error.downcast_ref::<RunError>().is_some_and(interrupted)
+                || error
+                    .downcast_ref::<LaunchError>()
+                    .is_some_and(|e| matches!(e, LaunchError::Run(r) if interrupted(r)))
+                || error.downcast_ref::<ExperimentError>().is_some_and(
+                    |e| matches!(e, ExperimentError::Run(LaunchError::Run(r)) if interrupted(r)),
+                );
             if interrupted { 130 } else { 1 }
         },
     )
