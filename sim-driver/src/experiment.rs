@@ -14,7 +14,7 @@ use std::time::Duration;
 use amod_bus::{Shutdown, ZenohArgs};
 use amod_city::City;
 use amod_deepc::DeepcSettings;
-use amod_sim_core::Simulator;
+use amod_sim_core::{Sample, Simulator, Vehicle};
 use tokio::sync::Semaphore;
 
 use crate::fleet::{ClockMode, Forecast};
@@ -138,6 +138,89 @@ pub async fn run_embedded(
     Ok(result?)
 }
 
+/// One run to make: its settings and, for an upper layer, its DeePC model.
+#[derive(Debug, Clone)]
+pub struct Job {
+    /// The run.
+    pub settings: RunSettings,
+    /// The DeePC settings (policies `upper`, `upper+lower`).
+    pub deepc: Option<DeepcSettings>,
+}
+
+/// What a finished run leaves.
+#[derive(Debug, Clone)]
+pub struct JobResult {
+    /// The report (with `sum_u` when an upper layer planned).
+    pub report: RunReport,
+    /// The fleet-state samples, one per minute.
+    pub samples: Vec<Sample>,
+    /// The fleet in the middle of the window: time and vehicles.
+    pub snapshot: Option<(f64, Vec<Vehicle>)>,
+}
+
+/// Runs `jobs`, `parallel` at a time, each with its nodes embedded on its
+/// own session; `on_done(index, result, finished, total)` hears of each
+/// finished run. Results come back in job order.
+pub async fn run_jobs(
+    city: &Arc<City>,
+    jobs: Vec<Job>,
+    parallel: usize,
+    shutdown: Shutdown,
+    on_done: &mut (dyn FnMut(usize, &JobResult, usize, usize) + Send),
+) -> Result<Vec<JobResult>, ExperimentError> {
+    let semaphore = Arc::new(Semaphore::new(parallel.max(1)));
+    let mut tasks = tokio::task::JoinSet::new();
+    let total = jobs.len();
+    for (index, job) in jobs.into_iter().enumerate() {
+        let city = city.clone();
+        let semaphore = semaphore.clone();
+        let shutdown = shutdown.clone();
+        tasks.spawn(async move {
+            let _permit = semaphore.acquire_owned().await;
+            let (report, sim) =
+                run_embedded(&city, &job.settings, job.deepc, shutdown, &mut |_, _| {}).await?;
+            Ok::<_, ExperimentError>((
+                index,
+                JobResult {
+                    report,
+                    samples: sim.samples().to_vec(),
+                    snapshot: sim.snapshot().cloned(),
+                },
+            ))
+        });
+    }
+    let mut results: Vec<Option<JobResult>> = vec![None; total];
+    let mut finished = 0;
+    while let Some(joined) = tasks.join_next().await {
+        let (index, result) = joined.map_err(|e| ExperimentError::Task(e.to_string()))??;
+        finished += 1;
+        on_done(index, &result, finished, total);
+        results[index] = Some(result);
+    }
+    Ok(results.into_iter().flatten().collect())
+}
+
+/// The settings of one run of the experiments: lockstep, oracle forecast,
+/// the collection warm-up, a fleet name unique to the process and `tag`.
+pub fn job_settings(policy: Policy, seed: u64, vehicles: usize, tag: &str) -> RunSettings {
+    RunSettings {
+        policy,
+        seed,
+        vehicles,
+        mode: ClockMode::Lockstep {
+            answer_timeout: Duration::from_secs(60),
+        },
+        fleet: format!(
+            "experiment-{}-{}-{seed}",
+            std::process::id(),
+            tag.replace(['+', '.', ' '], "-")
+        ),
+        startup_timeout: Duration::from_secs(60),
+        forecast: Forecast::Oracle,
+        warmup: Warmup::Collection,
+    }
+}
+
 /// What to run.
 #[derive(Debug, Clone)]
 pub struct ExperimentConfig {
@@ -145,10 +228,11 @@ pub struct ExperimentConfig {
     pub seeds: Vec<u64>,
     /// Runs at a time.
     pub jobs: usize,
-    /// Where the results go.
-    pub out: PathBuf,
-    /// DeePC settings for the rows with an upper layer.
+    /// DeePC settings for the rows with an upper layer (the scenario's α).
     pub deepc: DeepcSettings,
+    /// DeePC settings with α = 0, for the bubble chart's comparison run
+    /// (upper + lower, first seed); none to skip it.
+    pub deepc_alpha0: Option<DeepcSettings>,
 }
 
 /// The outcome of one row at one seed.
@@ -160,6 +244,83 @@ pub struct RunOutcome {
     pub seed: u64,
     /// The report.
     pub report: RunReport,
+    /// Samples and snapshot.
+    pub result: JobResult,
+}
+
+/// Everything the experiment ran.
+#[derive(Debug, Clone)]
+pub struct ExperimentResults {
+    /// Every row at every seed, by row then seed.
+    pub outcomes: Vec<RunOutcome>,
+    /// Upper + lower with α = 0 at the first seed, when asked for.
+    pub alpha0: Option<JobResult>,
+}
+
+/// Runs every row at every seed (and the α = 0 comparison run);
+/// `on_done(label, seed, report, finished, total)` hears of each run.
+pub async fn run_all(
+    city: &Arc<City>,
+    config: &ExperimentConfig,
+    shutdown: Shutdown,
+    on_done: &mut (dyn FnMut(&str, u64, &RunReport, usize, usize) + Send),
+) -> Result<ExperimentResults, ExperimentError> {
+    let scenario_vehicles = city.scenario.fleet.vehicles;
+    let mut jobs = Vec::new();
+    let mut what: Vec<(Option<usize>, u64)> = Vec::new();
+    for &seed in &config.seeds {
+        for (row_index, row) in ROWS.iter().enumerate() {
+            let vehicles = (scenario_vehicles as f64 * row.fleet_factor).round() as usize;
+            let deepc = matches!(row.policy, Policy::Upper | Policy::UpperLower)
+                .then(|| config.deepc.clone());
+            jobs.push(Job {
+                settings: job_settings(row.policy, seed, vehicles, row.key),
+                deepc,
+            });
+            what.push((Some(row_index), seed));
+        }
+    }
+    if let (Some(deepc), Some(&seed)) = (&config.deepc_alpha0, config.seeds.first()) {
+        jobs.push(Job {
+            settings: job_settings(Policy::UpperLower, seed, scenario_vehicles, "alpha0"),
+            deepc: Some(deepc.clone()),
+        });
+        what.push((None, seed));
+    }
+    let labels: Vec<String> = what
+        .iter()
+        .map(|(row, _)| {
+            row.map_or_else(
+                || "Upper + Lower, α = 0".to_owned(),
+                |r| ROWS[r].label.to_owned(),
+            )
+        })
+        .collect();
+    let mut hear = |index: usize, result: &JobResult, finished: usize, total: usize| {
+        on_done(
+            &labels[index],
+            what[index].1,
+            &result.report,
+            finished,
+            total,
+        );
+    };
+    let results = run_jobs(city, jobs, config.jobs, shutdown, &mut hear).await?;
+    let mut outcomes = Vec::new();
+    let mut alpha0 = None;
+    for ((row, seed), result) in what.into_iter().zip(results) {
+        match row {
+            Some(row) => outcomes.push(RunOutcome {
+                row,
+                seed,
+                report: result.report.clone(),
+                result,
+            }),
+            None => alpha0 = Some(result),
+        }
+    }
+    outcomes.sort_by_key(|o| (o.row, o.seed));
+    Ok(ExperimentResults { outcomes, alpha0 })
 }
 
 /// Mean, standard deviation (n − 1) and the 25 % and 75 % quantiles.
@@ -204,59 +365,6 @@ impl Spread {
             q75: quantile(&sorted, 0.75),
         }
     }
-}
-
-/// Runs every row at every seed; `on_done` hears of each finished run.
-pub async fn run_all(
-    city: &Arc<City>,
-    config: &ExperimentConfig,
-    shutdown: Shutdown,
-    on_done: &mut (dyn FnMut(&RunOutcome, usize, usize) + Send),
-) -> Result<Vec<RunOutcome>, ExperimentError> {
-    let semaphore = Arc::new(Semaphore::new(config.jobs.max(1)));
-    let mut tasks = tokio::task::JoinSet::new();
-    let scenario_vehicles = city.scenario.fleet.vehicles;
-    let pid = std::process::id();
-    for &seed in &config.seeds {
-        for (row_index, row) in ROWS.iter().enumerate() {
-            let settings = RunSettings {
-                policy: row.policy,
-                seed,
-                vehicles: (scenario_vehicles as f64 * row.fleet_factor).round() as usize,
-                mode: ClockMode::Lockstep {
-                    answer_timeout: Duration::from_secs(60),
-                },
-                fleet: format!("experiment-{pid}-{}-{seed}", row.key.replace('+', "-")),
-                startup_timeout: Duration::from_secs(60),
-                forecast: Forecast::Oracle,
-                warmup: Warmup::Collection,
-            };
-            let deepc = matches!(row.policy, Policy::Upper | Policy::UpperLower)
-                .then(|| config.deepc.clone());
-            let city = city.clone();
-            let semaphore = semaphore.clone();
-            let shutdown = shutdown.clone();
-            tasks.spawn(async move {
-                let _permit = semaphore.acquire_owned().await;
-                let (report, _) =
-                    run_embedded(&city, &settings, deepc, shutdown, &mut |_, _| {}).await?;
-                Ok::<_, ExperimentError>(RunOutcome {
-                    row: row_index,
-                    seed,
-                    report,
-                })
-            });
-        }
-    }
-    let total = tasks.len();
-    let mut outcomes = Vec::with_capacity(total);
-    while let Some(joined) = tasks.join_next().await {
-        let outcome = joined.map_err(|e| ExperimentError::Task(e.to_string()))??;
-        outcomes.push(outcome);
-        on_done(&outcomes[outcomes.len() - 1], outcomes.len(), total);
-    }
-    outcomes.sort_by_key(|o| (o.row, o.seed));
-    Ok(outcomes)
 }
 
 /// The spread of every metric of every row.

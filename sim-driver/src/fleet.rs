@@ -197,7 +197,9 @@ pub type Progress<'a> = &'a mut (dyn FnMut(f64, f64) + Send);
 
 fn status(s: Status) -> v1::VehicleStatus {
     match s {
-        Status::Idle => v1::VehicleStatus::Idle,
+        // Driving to a coverage target is staying in the region: idle, as
+        // the paper counts it, and a generator of the next coverage tick.
+        Status::Idle | Status::Relocating(TargetReason::Coverage) => v1::VehicleStatus::Idle,
         Status::Relocating(_) => v1::VehicleStatus::Relocating,
         Status::ToPickup => v1::VehicleStatus::ToPickup,
         Status::Occupied => v1::VehicleStatus::Occupied,
@@ -831,4 +833,30 @@ async fn collect_answers(
         }
     }
     Ok(answers)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_vehicles_sent_away_are_relocating_on_the_wire() {
+        // The paper's idle vehicles stay in their region, also while they
+        // drive to a coverage target: coverage must see them as generators.
+        assert_eq!(status(Status::Idle), v1::VehicleStatus::Idle);
+        assert_eq!(
+            status(Status::Relocating(TargetReason::Coverage)),
+            v1::VehicleStatus::Idle
+        );
+        assert_eq!(
+            status(Status::Relocating(TargetReason::Transfer)),
+            v1::VehicleStatus::Relocating
+        );
+        assert_eq!(
+            status(Status::Relocating(TargetReason::Lp)),
+            v1::VehicleStatus::Relocating
+        );
+        assert_eq!(status(Status::ToPickup), v1::VehicleStatus::ToPickup);
+        assert_eq!(status(Status::Occupied), v1::VehicleStatus::Occupied);
+    }
 }

@@ -4,6 +4,7 @@
 
 pub mod collect;
 pub mod experiment;
+pub mod figures;
 pub mod fleet;
 pub mod launch;
 pub mod network_report;

@@ -114,6 +114,7 @@ async fn experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
     .await?;
     let alpha = args.alpha.unwrap_or(city.scenario.upper.alpha);
     let deepc = sim_driver::collect::deepc_settings(&city, &data, alpha)?;
+    let deepc_alpha0 = Some(sim_driver::collect::deepc_settings(&city, &data, 0.0)?);
     eprintln!(
         "DeePC model ready after {:.1} s; {} runs ({} rows × {} seeds), {} at a time",
         started.elapsed().as_secs_f64(),
@@ -125,27 +126,19 @@ async fn experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
     let config = ExperimentConfig {
         seeds,
         jobs: args.jobs,
-        out: args.out.clone(),
         deepc,
+        deepc_alpha0,
     };
-    let mut on_done = |o: &sim_driver::experiment::RunOutcome, done: usize, total: usize| {
-        eprintln!(
-            "[{done}/{total}] {} seed {}: answer rate {:.2} %, wait {:.1} s ({:.1} s)",
-            sim_driver::experiment::ROWS[o.row].label,
-            o.seed,
-            100.0 * o.report.answer_rate,
-            o.report.mean_wait_s,
-            o.report.wall_s
-        );
-    };
-    let outcomes = sim_driver::experiment::run_all(&city, &config, shutdown, &mut on_done).await?;
-    sim_driver::experiment::write_tables(&config.out, &city.scenario.name, &outcomes)?;
-    let table = std::fs::read_to_string(config.out.join("table.md"))?;
+    let mut on_done = run_printer();
+    let results = sim_driver::experiment::run_all(&city, &config, shutdown, &mut on_done).await?;
+    sim_driver::experiment::write_tables(&args.out, &city.scenario.name, &results.outcomes)?;
+    sim_driver::figures::experiment_figures(&args.out, &city, &results)?;
+    let table = std::fs::read_to_string(args.out.join("table.md"))?;
     print!("{table}");
     eprintln!(
         "done in {:.1} s; results in {}",
         started.elapsed().as_secs_f64(),
-        config.out.display()
+        args.out.display()
     );
     Ok(())
 }
@@ -333,6 +326,18 @@ fn network(args: &NetworkArgs) -> anyhow::Result<()> {
         print!("{}", report.to_text());
     }
     Ok(())
+}
+
+/// A line on stderr for every finished run of a batch.
+fn run_printer() -> impl FnMut(&str, u64, &sim_driver::run::RunReport, usize, usize) + Send {
+    |label, seed, report, done, total| {
+        eprintln!(
+            "[{done}/{total}] {label} seed {seed}: answer rate {:.2} %, wait {:.1} s ({:.1} s)",
+            100.0 * report.answer_rate,
+            report.mean_wait_s,
+            report.wall_s
+        );
+    }
 }
 
 /// A progress line on stderr, when it is a terminal.

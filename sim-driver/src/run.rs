@@ -207,7 +207,10 @@ pub fn prepare(city: &Arc<City>, settings: &RunSettings) -> (Simulator, FleetCon
     let offered_load = city.offered_load(&requests, settings.vehicles);
     let fleet_nodes = uniform_fleet(city, settings.vehicles, settings.seed);
     let end = end_s(city, &params);
-    let sim = Simulator::new(city.clone(), params, requests, &fleet_nodes);
+    let mut sim = Simulator::new(city.clone(), params, requests, &fleet_nodes);
+    // A picture of the fleet in the middle of the window.
+    let (w0, w1) = city.scenario.window();
+    sim.set_snapshot_time(0.5 * (w0 + w1));
     let config = FleetConfig {
         fleet: settings.fleet.clone(),
         seed: settings.seed,

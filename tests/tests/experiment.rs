@@ -64,14 +64,18 @@ async fn a_short_experiment_writes_the_table_of_all_six_rows() {
         Err(e) => panic!("{e}"),
     };
     let out = std::env::temp_dir().join(format!("amod-experiment-{}", std::process::id()));
+    let deepc_alpha0 = match sim_driver::collect::deepc_settings(&city, &data, 0.0) {
+        Ok(d) => Some(d),
+        Err(e) => panic!("{e}"),
+    };
     let config = ExperimentConfig {
         seeds: vec![3],
         jobs: 2,
-        out: out.clone(),
         deepc,
+        deepc_alpha0,
     };
     let mut finished = 0;
-    let outcomes = match experiment::run_all(&city, &config, shutdown, &mut |_, _, _| {
+    let results = match experiment::run_all(&city, &config, shutdown, &mut |_, _, _, _, _| {
         finished += 1;
     })
     .await
@@ -79,13 +83,15 @@ async fn a_short_experiment_writes_the_table_of_all_six_rows() {
         Ok(o) => o,
         Err(e) => panic!("{e}"),
     };
-    assert_eq!(finished, ROWS.len());
+    let outcomes = &results.outcomes;
+    assert_eq!(finished, ROWS.len() + 1, "six rows and the α = 0 run");
+    assert!(results.alpha0.is_some());
     assert_eq!(outcomes.len(), ROWS.len());
     let report = |key: &str| match outcomes.iter().find(|o| ROWS[o.row].key == key) {
         Some(o) => o.report.clone(),
         None => panic!("no row {key}"),
     };
-    for o in &outcomes {
+    for o in outcomes {
         assert_eq!(o.report.rejected_messages, 0, "{}", ROWS[o.row].label);
         assert!(o.report.requests > 0);
     }
@@ -104,7 +110,7 @@ async fn a_short_experiment_writes_the_table_of_all_six_rows() {
     // More vehicles, same requests: no fewer answered.
     assert!(report("none-x1.5").answered >= report("none").answered);
 
-    let summary = match experiment::write_tables(&out, &city.scenario.name, &outcomes) {
+    let summary = match experiment::write_tables(&out, &city.scenario.name, outcomes) {
         Ok(s) => s,
         Err(e) => panic!("{e}"),
     };
@@ -118,5 +124,12 @@ async fn a_short_experiment_writes_the_table_of_all_six_rows() {
     assert_eq!(csv.lines().count(), 1 + ROWS.len() * 4, "{csv}");
     let runs = std::fs::read_to_string(out.join("runs.csv")).unwrap_or_default();
     assert_eq!(runs.lines().count(), 1 + ROWS.len());
+    if let Err(e) = sim_driver::figures::experiment_figures(&out, &city, &results) {
+        panic!("{e}");
+    }
+    for figure in sim_driver::figures::EXPERIMENT_FIGURES {
+        let bytes = std::fs::read(out.join(figure)).unwrap_or_default();
+        assert!(bytes.starts_with(b"\x89PNG"), "{figure} is not a PNG");
+    }
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -449,10 +449,24 @@ impl State {
             &self.members,
             self.config.radius_s,
         );
+        // A command unless the vehicle already goes there (or stands there).
+        let heading: BTreeMap<u32, u64> = snapshot
+            .vehicles
+            .iter()
+            .map(|v| (v.id, v.target_node))
+            .collect();
+        let network = &self.city.network;
         generators
             .iter()
             .zip(targets)
-            .filter(|(g, t)| t.node != g.node)
+            .filter(|(g, t)| {
+                let going = heading.get(&g.vehicle).copied().unwrap_or(0);
+                if going == 0 {
+                    t.node != g.node
+                } else {
+                    going != network.node(t.node).osm_id
+                }
+            })
             .map(|(_, t)| (t.vehicle, t.node, v1::TargetReason::Coverage))
             .collect()
     }

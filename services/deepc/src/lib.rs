@@ -147,15 +147,14 @@ impl DeepcSettings {
         alpha: f64,
         window_file: Option<PathBuf>,
     ) -> Result<Self, amod_deepc_core::DeepcError> {
+        Self::with_weights(city, data, Self::weights(city, alpha), window_file)
+    }
+
+    /// The objective's weights of a city's scenario: `Q = Φ^O` and
+    /// `R = L^{IJ}` (unless the scenario sets them), its `λ_g`, `λ_y`, and `alpha`.
+    pub fn weights(city: &amod_city::City, alpha: f64) -> amod_deepc_core::Weights {
         let u = &city.scenario.upper;
-        let regions = city.partition.count();
-        if data.regions != regions {
-            return Err(amod_deepc_core::DeepcError::Shape(format!(
-                "the data is for {} regions, the city has {regions}",
-                data.regions
-            )));
-        }
-        let weights = amod_deepc_core::Weights {
+        amod_deepc_core::Weights {
             alpha,
             q: u.q
                 .clone()
@@ -168,7 +167,25 @@ impl DeepcSettings {
                 .collect(),
             lambda_g: u.lambda_g,
             lambda_y: u.lambda_y,
-        };
+        }
+    }
+
+    /// As [`DeepcSettings::for_city`], with the given weights (e.g. for a
+    /// grid over `λ_g`, `λ_y`).
+    pub fn with_weights(
+        city: &amod_city::City,
+        data: &CollectedData,
+        weights: amod_deepc_core::Weights,
+        window_file: Option<PathBuf>,
+    ) -> Result<Self, amod_deepc_core::DeepcError> {
+        let u = &city.scenario.upper;
+        let regions = city.partition.count();
+        if data.regions != regions {
+            return Err(amod_deepc_core::DeepcError::Shape(format!(
+                "the data is for {} regions, the city has {regions}",
+                data.regions
+            )));
+        }
         let dims = amod_deepc_core::Dims {
             regions,
             t_ini: u.t_ini,

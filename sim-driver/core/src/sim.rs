@@ -127,6 +127,9 @@ pub struct Simulator {
     events: Vec<RequestEvent>,
     metrics: Metrics,
     samples: Vec<Sample>,
+    /// When to keep a copy of the whole fleet (for pictures), and the copy.
+    snapshot_at_s: f64,
+    snapshot: Option<(f64, Vec<Vehicle>)>,
     next_sample_s: f64,
     /// Per origin node: the nodes from which it is reached within T_w, by time.
     reach: Vec<Vec<(u32, f32)>>,
@@ -177,6 +180,8 @@ impl Simulator {
             metrics: Metrics::new(regions),
             next_sample_s: 0.0,
             samples: Vec::new(),
+            snapshot_at_s: f64::INFINITY,
+            snapshot: None,
             events: Vec::new(),
             pending: Vec::new(),
             next_request: 0,
@@ -221,6 +226,17 @@ impl Simulator {
     /// The accumulated metrics.
     pub fn metrics(&self) -> &Metrics {
         &self.metrics
+    }
+
+    /// Keeps a copy of every vehicle at the first sample at or after `time_s`.
+    pub fn set_snapshot_time(&mut self, time_s: f64) {
+        self.snapshot_at_s = time_s;
+        self.snapshot = None;
+    }
+
+    /// The copy kept by [`Simulator::set_snapshot_time`]: its time and the vehicles.
+    pub fn snapshot(&self) -> Option<&(f64, Vec<Vehicle>)> {
+        self.snapshot.as_ref()
     }
 
     /// The fleet-state samples so far.
@@ -314,6 +330,9 @@ impl Simulator {
             }
         }
         self.samples.push(sample);
+        if self.snapshot.is_none() && self.next_sample_s >= self.snapshot_at_s - 1e-9 {
+            self.snapshot = Some((self.next_sample_s, self.vehicles.clone()));
+        }
         self.next_sample_s += self.params.sample_s;
     }
 
