@@ -7,7 +7,7 @@ use std::sync::Once;
 
 use amod_city::City;
 use amod_coverage_core::{Coverage, Generator, UNOWNED};
-use amod_sim_core::{Status, Vehicle};
+use amod_sim_core::{Status, TargetReason, Vehicle};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -471,10 +471,21 @@ fn snapshot_map(
     let (w0, _) = city.scenario.window();
     let minute = (snapshot.0 - w0) / 60.0;
     let states: [(&str, RGBColor, fn(&Status) -> bool); 4] = [
-        ("idle", RGBColor(44, 160, 44), |s| matches!(s, Status::Idle)),
-        ("relocating", RGBColor(255, 127, 14), |s| {
-            matches!(s, Status::Relocating(_))
-        }),
+        (
+            "idle (standing, or driving to a coverage target)",
+            RGBColor(44, 160, 44),
+            |s| matches!(s, Status::Idle | Status::Relocating(TargetReason::Coverage)),
+        ),
+        (
+            "relocating to another region (or to an LP pickup)",
+            RGBColor(255, 127, 14),
+            |s| {
+                matches!(
+                    s,
+                    Status::Relocating(TargetReason::Transfer | TargetReason::Lp)
+                )
+            },
+        ),
         ("driving to a pickup", RGBColor(31, 119, 180), |s| {
             matches!(s, Status::ToPickup)
         }),
@@ -518,6 +529,7 @@ fn snapshot_map(
         }
         chart
             .configure_series_labels()
+            .position(SeriesLabelPosition::LowerLeft)
             .label_font((FONT, 15))
             .background_style(WHITE.mix(0.9))
             .border_style(BLACK)
@@ -577,6 +589,7 @@ fn partition_map(path: &Path, city: &City) -> Result<(), FigureError> {
         }
         chart
             .configure_series_labels()
+            .position(SeriesLabelPosition::LowerLeft)
             .label_font((FONT, 15))
             .background_style(WHITE.mix(0.9))
             .border_style(BLACK)
@@ -598,6 +611,17 @@ fn od_flows(path: &Path, city: &City, seed: u64) -> Result<(), FigureError> {
     }
     let total: u64 = counts.iter().flatten().sum::<u64>().max(1);
     let top = counts.iter().flatten().copied().max().unwrap_or(1).max(1) as f64;
+    let row_share: Vec<f64> = counts
+        .iter()
+        .map(|row| row.iter().sum::<u64>() as f64 / total as f64)
+        .collect();
+    let column_share: Vec<f64> = (0..r)
+        .map(|j| counts.iter().map(|row| row[j]).sum::<u64>() as f64 / total as f64)
+        .collect();
+    let share_of = |shares: &[f64], x: f64| {
+        let i = x.round() as usize;
+        format!("{i} ({:.2})", shares.get(i).copied().unwrap_or(0.0))
+    };
     draw_png(path, (1000, 900), |root| {
         let mut chart = ChartBuilder::on(root)
             .caption(
@@ -609,17 +633,17 @@ fn od_flows(path: &Path, city: &City, seed: u64) -> Result<(), FigureError> {
             )
             .margin(20)
             .x_label_area_size(50)
-            .y_label_area_size(60)
+            .y_label_area_size(80)
             .build_cartesian_2d(-0.5..(r as f64 - 0.5), (r as f64 - 0.5)..-0.5)?;
         chart
             .configure_mesh()
             .disable_mesh()
-            .x_desc("destination region (column share: measured Φ^D)")
-            .y_desc("origin region (row share: measured Φ^O)")
+            .x_desc("destination region (its share of the requests: measured Φ^D)")
+            .y_desc("origin region (its share: measured Φ^O)")
             .x_labels(r)
             .y_labels(r)
-            .x_label_formatter(&|x| format!("{}", x.round() as i64))
-            .y_label_formatter(&|y| format!("{}", y.round() as i64))
+            .x_label_formatter(&|x| share_of(&column_share, *x))
+            .y_label_formatter(&|y| share_of(&row_share, *y))
             .label_style((FONT, 15))
             .draw()?;
         for (i, row) in counts.iter().enumerate() {
@@ -642,12 +666,6 @@ fn od_flows(path: &Path, city: &City, seed: u64) -> Result<(), FigureError> {
                     (FONT, 14).into_font().color(&ink),
                 )))?;
             }
-            let share = row.iter().sum::<u64>() as f64 / total as f64;
-            chart.draw_series(std::iter::once(Text::new(
-                format!("Φ^O {share:.2}"),
-                (r as f64 - 0.47, i as f64 + 0.35),
-                (FONT, 12).into_font().color(&RGBColor(80, 80, 80)),
-            )))?;
         }
         Ok(())
     })
@@ -670,7 +688,13 @@ fn voronoi(path: &Path, city: &City, fleet: &[Vehicle]) -> Result<(), FigureErro
     let mut generators: Vec<Generator> = fleet
         .iter()
         .enumerate()
-        .filter(|(_, v)| matches!(v.status, Status::Idle) && in_region(v.next))
+        .filter(|(_, v)| {
+            // Idle: standing or driving to a coverage target (the generators).
+            matches!(
+                v.status,
+                Status::Idle | Status::Relocating(TargetReason::Coverage)
+            ) && in_region(v.next)
+        })
         .map(|(i, v)| Generator {
             vehicle: i as u32 + 1,
             node: v.next,
@@ -727,7 +751,7 @@ fn voronoi(path: &Path, city: &City, fleet: &[Vehicle]) -> Result<(), FigureErro
                     city.scenario.name,
                     generators.len(),
                     if from_fleet {
-                        "idle vehicles at the snapshot"
+                        "idle vehicles of the snapshot"
                     } else {
                         "spread example vehicles"
                     }
@@ -797,6 +821,7 @@ fn voronoi(path: &Path, city: &City, fleet: &[Vehicle]) -> Result<(), FigureErro
             .legend(|(x, y)| Cross::new((x + 8, y), 6, BLACK.stroke_width(3)));
         chart
             .configure_series_labels()
+            .position(SeriesLabelPosition::LowerLeft)
             .label_font((FONT, 14))
             .background_style(WHITE.mix(0.9))
             .border_style(BLACK)

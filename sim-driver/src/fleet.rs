@@ -305,9 +305,10 @@ fn od_cells(sim: &Simulator, first: u64, steps: usize) -> Vec<f64> {
 }
 
 /// The oracle forecast with Gaussian noise on each OD cell (see
-/// [`Forecast::Noisy`]): σ² is the summed variance of the true OD cells over
-/// the evaluation window's steps, divided by the number of cells and by
-/// `10^(SNR/10)`.
+/// [`Forecast::Noisy`]): as the paper defines the SNR,
+/// `SNR = 10 log10(Σ_IJ var(w̃^IJ) / σ²)`, σ² is the sum over the R × R OD
+/// cells of each cell's variance over the evaluation window's steps,
+/// divided by `10^(SNR/10)`.
 pub fn noisy_forecast(sim: &Simulator, first: u64, snr_db: f64, seed: u64) -> v1::DemandForecast {
     use rand_distr::{Distribution, Normal};
     let city = sim.city();
@@ -326,7 +327,7 @@ pub fn noisy_forecast(sim: &Simulator, first: u64, snr_db: f64, seed: u64) -> v1
         variance_sum +=
             values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / window_steps as f64;
     }
-    let sigma = (variance_sum / cells as f64 / 10f64.powf(snr_db / 10.0)).sqrt();
+    let sigma = (variance_sum / 10f64.powf(snr_db / 10.0)).sqrt();
     let mut rng = amod_city::rng::stream(seed, &format!("forecast-noise/{first}"));
     let mut cells = od_cells(sim, first, n);
     if let Ok(noise) = Normal::new(0.0, sigma.max(0.0)) {

@@ -10,3 +10,4 @@ pub mod launch;
 pub mod network_report;
 pub mod run;
 pub mod stand_in;
+pub mod sweep;

@@ -44,6 +44,204 @@ enum Command {
     /// seeds (same fleet and requests per seed), into DIR/table.md,
     /// DIR/table.csv and DIR/runs.csv.
     Experiment(ExperimentArgs),
+    /// The paper's sensitivity studies of upper + lower, each with its CSV
+    /// and figure in DIR: α, forecast noise, and a λ_g × λ_y grid.
+    Sweep(SweepArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct SweepArgs {
+    #[command(subcommand)]
+    kind: SweepKind,
+}
+
+#[derive(Debug, Subcommand)]
+enum SweepKind {
+    /// α from --from to --to in steps of --step (default 0..300 by 25),
+    /// 15 seeds each: answer rate and accumulated rebalancing cost, mean
+    /// and central 25/50/75/90 % bands (sweep_alpha.png, sweep_alpha.csv).
+    Alpha(SweepAlphaArgs),
+    /// The noisy oracle forecast at SNR 10, 12.5, …, 25 dB, 5 seeds each,
+    /// with the noise-free forecast and no control for reference
+    /// (sweep_noise.png, sweep_noise.csv).
+    Noise(SweepNoiseArgs),
+    /// A grid over λ_g and λ_y, 3 seeds each, as a table (sweep_lambda.md,
+    /// sweep_lambda.csv).
+    Lambda(SweepLambdaArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct SweepCommon {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    /// Directory for the results (created if needed).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Runs at a time (each run uses about one core).
+    #[arg(long, default_value_t = 2, value_name = "N")]
+    jobs: usize,
+}
+
+#[derive(Debug, clap::Args)]
+struct SweepAlphaArgs {
+    #[command(flatten)]
+    common: SweepCommon,
+    /// Seeds: `A..B` (inclusive) or a comma list.
+    #[arg(long, value_parser = parse_seeds, default_value = "1..15", value_name = "SEEDS")]
+    seeds: Seeds,
+    /// First α.
+    #[arg(long, default_value_t = 0.0)]
+    from: f64,
+    /// Last α.
+    #[arg(long, default_value_t = 300.0)]
+    to: f64,
+    /// Step of α.
+    #[arg(long, default_value_t = 25.0)]
+    step: f64,
+}
+
+#[derive(Debug, clap::Args)]
+struct SweepNoiseArgs {
+    #[command(flatten)]
+    common: SweepCommon,
+    /// Seeds: `A..B` (inclusive) or a comma list.
+    #[arg(long, value_parser = parse_seeds, default_value = "1..5", value_name = "SEEDS")]
+    seeds: Seeds,
+    /// SNR values, dB, comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "10,12.5,15,17.5,20,22.5,25",
+        value_name = "DB"
+    )]
+    snr: Vec<f64>,
+}
+
+#[derive(Debug, clap::Args)]
+struct SweepLambdaArgs {
+    #[command(flatten)]
+    common: SweepCommon,
+    /// Seeds: `A..B` (inclusive) or a comma list.
+    #[arg(long, value_parser = parse_seeds, default_value = "1..3", value_name = "SEEDS")]
+    seeds: Seeds,
+    /// λ_g values, comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "10,100,1000,10000",
+        value_name = "X"
+    )]
+    lambda_g: Vec<f64>,
+    /// λ_y values, comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "0.01,1,100",
+        value_name = "X"
+    )]
+    lambda_y: Vec<f64>,
+}
+
+async fn sweep(args: &SweepArgs) -> anyhow::Result<()> {
+    let common = match &args.kind {
+        SweepKind::Alpha(a) => &a.common,
+        SweepKind::Noise(a) => &a.common,
+        SweepKind::Lambda(a) => &a.common,
+    };
+    if common.jobs == 0 {
+        anyhow::bail!("--jobs must be at least 1");
+    }
+    let finite = |name: &str, xs: &[f64]| -> anyhow::Result<()> {
+        if xs.is_empty() || xs.iter().any(|x| !x.is_finite()) {
+            anyhow::bail!("{name} needs finite numbers");
+        }
+        Ok(())
+    };
+    match &args.kind {
+        SweepKind::Alpha(a) => {
+            finite("--from/--to/--step", &[a.from, a.to, a.step])?;
+            if a.step <= 0.0 || a.to < a.from || a.from < 0.0 {
+                anyhow::bail!("α needs 0 ≤ --from ≤ --to and --step > 0");
+            }
+        }
+        SweepKind::Noise(a) => finite("--snr", &a.snr)?,
+        SweepKind::Lambda(a) => {
+            finite("--lambda-g", &a.lambda_g)?;
+            finite("--lambda-y", &a.lambda_y)?;
+            if a.lambda_g.iter().chain(&a.lambda_y).any(|&x| x < 0.0) {
+                anyhow::bail!("λ_g and λ_y must not be negative");
+            }
+        }
+    }
+    let city = Arc::new(common.scenario.load()?);
+    let (trigger, shutdown) = Shutdown::new();
+    amod_bus::trigger_on_signals(trigger);
+    let started = std::time::Instant::now();
+    let mut progress = progress_printer("collecting data for DeePC".into());
+    let data = sim_driver::collect::cached_or_collect(
+        &city.scenario,
+        common.scenario.data_dir.as_deref(),
+        shutdown.clone(),
+        &mut progress,
+    )
+    .await?;
+    let mut on_done = run_printer();
+    let out = &common.out;
+    let jobs = common.jobs;
+    match &args.kind {
+        SweepKind::Alpha(a) => {
+            let steps = ((a.to - a.from) / a.step + 1e-9).floor() as usize;
+            let alphas: Vec<f64> = (0..=steps).map(|k| a.from + k as f64 * a.step).collect();
+            let seeds = &a.seeds.0;
+            sim_driver::sweep::alpha(
+                &city,
+                &data,
+                &alphas,
+                seeds,
+                jobs,
+                out,
+                shutdown,
+                &mut on_done,
+            )
+            .await?;
+        }
+        SweepKind::Noise(a) => {
+            let seeds = &a.seeds.0;
+            sim_driver::sweep::noise(
+                &city,
+                &data,
+                &a.snr,
+                seeds,
+                jobs,
+                out,
+                shutdown,
+                &mut on_done,
+            )
+            .await?;
+        }
+        SweepKind::Lambda(a) => {
+            let (g, y, seeds) = (&a.lambda_g, &a.lambda_y, &a.seeds.0);
+            let table = sim_driver::sweep::lambda(
+                &city,
+                &data,
+                g,
+                y,
+                seeds,
+                jobs,
+                out,
+                shutdown,
+                &mut on_done,
+            )
+            .await?;
+            print!("{table}");
+        }
+    }
+    eprintln!(
+        "done in {:.1} s; results in {}",
+        started.elapsed().as_secs_f64(),
+        out.display()
+    );
+    Ok(())
 }
 
 #[derive(Debug, clap::Args)]
@@ -469,6 +667,22 @@ async fn run(args: &RunArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Whether a run stopped on SIGINT/SIGTERM (exit code 130).
+fn interrupted(error: &anyhow::Error) -> bool {
+    use sim_driver::sweep::SweepError;
+    let run = |e: &RunError| matches!(e, RunError::Fleet(FleetError::Interrupted { .. }));
+    let launch = |e: &LaunchError| matches!(e, LaunchError::Run(r) if run(r));
+    let experiment = |e: &ExperimentError| matches!(e, ExperimentError::Run(l) if launch(l));
+    error.downcast_ref::<RunError>().is_some_and(run)
+        || error.downcast_ref::<LaunchError>().is_some_and(launch)
+        || error
+            .downcast_ref::<ExperimentError>()
+            .is_some_and(experiment)
+        || error
+            .downcast_ref::<SweepError>()
+            .is_some_and(|e| matches!(e, SweepError::Run(x) if experiment(x)))
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     amod_bus::process_main(
@@ -479,19 +693,11 @@ fn main() -> ExitCode {
                 Command::Collect(args) => collect(args).await,
                 Command::Bench(args) => bench::run(args).await,
                 Command::Experiment(args) => experiment(args).await,
+                Command::Sweep(args) => sweep(args).await,
             }
         },
         |error: &anyhow::Error| {
-            let interrupted =
-                |e: &RunError| matches!(e, RunError::Fleet(FleetError::Interrupted { .. }));
-            let interrupted = error.downcast_ref::<RunError>().is_some_and(interrupted)
-                || error
-                    .downcast_ref::<LaunchError>()
-                    .is_some_and(|e| matches!(e, LaunchError::Run(r) if interrupted(r)))
-                || error.downcast_ref::<ExperimentError>().is_some_and(
-                    |e| matches!(e, ExperimentError::Run(LaunchError::Run(r)) if interrupted(r)),
-                );
-            if interrupted { 130 } else { 1 }
+            if interrupted(error) { 130 } else { 1 }
         },
     )
 }
