@@ -81,6 +81,12 @@ pub async fn collect(
     Ok(data)
 }
 
+/// Revision of what a collection records, part of the cache key: raised
+/// whenever the simulator or the nodes change the data a collection yields
+/// for the same scenario (2: coverage treats vehicles driving to a coverage
+/// target as generators).
+pub const COLLECTION_REVISION: u32 = 2;
+
 /// Seed of the data collection (the same data serves every run's seed).
 pub const COLLECTION_SEED: u64 = 1_000_003;
 
@@ -96,12 +102,13 @@ pub fn cache_dir() -> std::path::PathBuf {
 
 /// The cache file of the data a scenario needs: keyed by everything the
 /// collection depends on (the whole scenario with its collection time frame,
-/// the number of steps, the seed and the format version).
+/// the number of steps, the seed, the format version and
+/// [`COLLECTION_REVISION`], raised when the code changes what is collected).
 pub fn cache_path(scenario: &Scenario, steps: usize) -> std::path::PathBuf {
     let mut framed = scenario.clone();
     frame(&mut framed, steps);
     let key = format!(
-        "{framed:?}|{steps}|{COLLECTION_SEED}|v{}",
+        "{framed:?}|{steps}|{COLLECTION_SEED}|v{}|r{COLLECTION_REVISION}",
         amod_deepc::data::VERSION
     );
     let hash = key.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {

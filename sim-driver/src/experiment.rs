@@ -117,24 +117,57 @@ pub enum ExperimentError {
         /// Why.
         cause: std::io::Error,
     },
+    /// No loopback port for a TCP-linked run.
+    #[error("no free loopback port: {0}")]
+    Port(std::io::Error),
     /// A run task died.
     #[error("a run task failed: {0}")]
     Task(String),
 }
 
-/// One run with every node embedded on a fresh isolated session of its
-/// own (so that runs in parallel never hear each other).
+/// How the runs of a batch reach their nodes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Link {
+    /// Fleet and nodes share one isolated in-process session per run (the
+    /// fastest; what `amod-sim run` does without endpoints).
+    #[default]
+    Shared,
+    /// Per run, the fleet listens on a free loopback TCP port and the nodes
+    /// use a second session connected to it: every message crosses TCP.
+    LoopbackTcp,
+}
+
+/// One run with every node embedded, on sessions of its own (so that runs
+/// in parallel never hear each other), linked as `link` says.
 pub async fn run_embedded(
     city: &Arc<City>,
     settings: &RunSettings,
     deepc: Option<DeepcSettings>,
+    link: Link,
     shutdown: Shutdown,
     progress: crate::fleet::Progress<'_>,
 ) -> Result<(RunReport, Simulator), ExperimentError> {
-    let session = ZenohArgs::default().open().await?;
-    let result =
-        launch::run_with_nodes(&session, city, settings, deepc, true, shutdown, progress).await;
-    let _ = session.close().await;
+    let (fleet, nodes) = match link {
+        Link::Shared => {
+            let session = ZenohArgs::default().open().await?;
+            (session.clone(), session)
+        }
+        Link::LoopbackTcp => {
+            let port = amod_bus::free_local_port().map_err(ExperimentError::Port)?;
+            let endpoint = format!("tcp/127.0.0.1:{port}");
+            let fleet = amod_bus::loopback_args(Some(endpoint.clone()), None)
+                .open()
+                .await?;
+            let nodes = amod_bus::loopback_args(None, Some(endpoint)).open().await?;
+            (fleet, nodes)
+        }
+    };
+    let result = launch::run_with_nodes(
+        &fleet, &nodes, city, settings, deepc, true, shutdown, progress,
+    )
+    .await;
+    let _ = nodes.close().await;
+    let _ = fleet.close().await;
     Ok(result?)
 }
 
@@ -165,6 +198,7 @@ pub async fn run_jobs(
     city: &Arc<City>,
     jobs: Vec<Job>,
     parallel: usize,
+    link: Link,
     shutdown: Shutdown,
     on_done: &mut (dyn FnMut(usize, &JobResult, usize, usize) + Send),
 ) -> Result<Vec<JobResult>, ExperimentError> {
@@ -177,8 +211,15 @@ pub async fn run_jobs(
         let shutdown = shutdown.clone();
         tasks.spawn(async move {
             let _permit = semaphore.acquire_owned().await;
-            let (report, sim) =
-                run_embedded(&city, &job.settings, job.deepc, shutdown, &mut |_, _| {}).await?;
+            let (report, sim) = run_embedded(
+                &city,
+                &job.settings,
+                job.deepc,
+                link,
+                shutdown,
+                &mut |_, _| {},
+            )
+            .await?;
             Ok::<_, ExperimentError>((
                 index,
                 JobResult {
@@ -233,6 +274,8 @@ pub struct ExperimentConfig {
     /// DeePC settings with α = 0, for the bubble chart's comparison run
     /// (upper + lower, first seed); none to skip it.
     pub deepc_alpha0: Option<DeepcSettings>,
+    /// How each run reaches its nodes.
+    pub link: Link,
 }
 
 /// The outcome of one row at one seed.
@@ -305,7 +348,7 @@ pub async fn run_all(
             total,
         );
     };
-    let results = run_jobs(city, jobs, config.jobs, shutdown, &mut hear).await?;
+    let results = run_jobs(city, jobs, config.jobs, config.link, shutdown, &mut hear).await?;
     let mut outcomes = Vec::new();
     let mut alpha0 = None;
     for ((row, seed), result) in what.into_iter().zip(results) {

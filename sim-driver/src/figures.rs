@@ -131,7 +131,7 @@ pub fn experiment_figures(
     })?;
     let alpha = city.scenario.upper.alpha;
     let pair = [
-        (format!("α = 0"), &alpha0.report),
+        ("α = 0".to_owned(), &alpha0.report),
         (format!("α = {alpha}"), &full.report),
     ];
     bubble(&dir.join("bubble.png"), city, &pair, first_seed)?;
@@ -461,6 +461,9 @@ fn vehicle_xy(city: &City, v: &Vehicle) -> (f64, f64) {
     km([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])])
 }
 
+/// Which vehicles a legend entry of the snapshot shows.
+type StatusTest = fn(&Status) -> bool;
+
 fn snapshot_map(
     path: &Path,
     city: &City,
@@ -470,7 +473,7 @@ fn snapshot_map(
     let (x, y) = extent_km(city);
     let (w0, _) = city.scenario.window();
     let minute = (snapshot.0 - w0) / 60.0;
-    let states: [(&str, RGBColor, fn(&Status) -> bool); 4] = [
+    let states: [(&str, RGBColor, StatusTest); 4] = [
         (
             "idle (standing, or driving to a coverage target)",
             RGBColor(44, 160, 44),

@@ -261,11 +261,14 @@ pub enum LaunchError {
     Node(#[from] EmbeddedError),
 }
 
-/// One run on `session`: spawns what it needs ([`spawn_for_run`]), runs the
-/// fleet, stops the nodes; the report carries `sum_u` when an embedded
-/// upper layer planned.
+/// One run: spawns what it needs ([`spawn_for_run`]) on `node_session`,
+/// runs the fleet on `session` (the same session, or one linked to it),
+/// stops the nodes; the report carries `sum_u` when an embedded upper layer
+/// planned.
+#[allow(clippy::too_many_arguments)]
 pub async fn run_with_nodes(
     session: &Session,
+    node_session: &Session,
     city: &Arc<City>,
     settings: &RunSettings,
     deepc: Option<DeepcSettings>,
@@ -274,7 +277,14 @@ pub async fn run_with_nodes(
     progress: crate::fleet::Progress<'_>,
 ) -> Result<(RunReport, Simulator), LaunchError> {
     let (trigger, nodes_stop) = Shutdown::new();
-    let embedded = spawn_for_run(session, city, settings, deepc, policy_nodes, &nodes_stop);
+    let embedded = spawn_for_run(
+        node_session,
+        city,
+        settings,
+        deepc,
+        policy_nodes,
+        &nodes_stop,
+    );
     let result = runs::run(session, city.clone(), settings, shutdown, progress).await;
     trigger.trigger();
     let planner = embedded.join().await;

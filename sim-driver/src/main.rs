@@ -326,6 +326,7 @@ async fn experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
         jobs: args.jobs,
         deepc,
         deepc_alpha0,
+        link: sim_driver::experiment::Link::Shared,
     };
     let mut on_done = run_printer();
     let results = sim_driver::experiment::run_all(&city, &config, shutdown, &mut on_done).await?;
@@ -625,6 +626,7 @@ async fn run(args: &RunArgs) -> anyhow::Result<()> {
     // Without external endpoints the policy's nodes run here, on this
     // session; the warm-up's stand-ins always do.
     let result = sim_driver::launch::run_with_nodes(
+        &session,
         &session,
         &city,
         &settings,

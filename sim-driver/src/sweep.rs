@@ -87,7 +87,8 @@ async fn batch(
             total,
         );
     };
-    Ok(experiment::run_jobs(city, jobs, parallel, shutdown, &mut hear).await?)
+    let link = experiment::Link::Shared;
+    Ok(experiment::run_jobs(city, jobs, parallel, link, shutdown, &mut hear).await?)
 }
 
 fn full_job(city: &City, seed: u64, tag: &str, deepc: &DeepcSettings) -> Job {

@@ -1,6 +1,7 @@
 //! A shortened `amod-sim experiment` end to end: the built-in city with two
 //! regions, test-size hyperparameters (T_d = 80, T_ini = 3, N = 2, a 30-min
-//! window), one seed; every row runs over Zenoh with its nodes embedded.
+//! window), one seed; every run's nodes are on a Zenoh session of their own,
+//! linked to the fleet's over loopback TCP.
 
 use std::sync::Arc;
 
@@ -73,6 +74,8 @@ async fn a_short_experiment_writes_the_table_of_all_six_rows() {
         jobs: 2,
         deepc,
         deepc_alpha0,
+        // Every message of every run crosses loopback TCP.
+        link: experiment::Link::LoopbackTcp,
     };
     let mut finished = 0;
     let results = match experiment::run_all(&city, &config, shutdown, &mut |_, _, _, _, _| {
