@@ -787,10 +787,12 @@ fn voronoi(path: &Path, city: &City, fleet: &[Vehicle]) -> Result<(), FigureErro
         // Nodes: colour of the cell, size by demand density φ.
         chart
             .draw_series(nodes_in.iter().zip(&partition.owner).map(|(&n, &owner)| {
+                // The palette without its grey, which marks uncovered nodes.
+                const CELL: [usize; 9] = [0, 1, 2, 3, 4, 5, 6, 8, 9];
                 let color = if owner == UNOWNED {
                     RGBColor(200, 200, 200)
                 } else {
-                    region_color(owner as usize)
+                    region_color(CELL[owner as usize % CELL.len()])
                 };
                 let radius = 2 + (6.0 * (city.density[n as usize] / max_density).sqrt()) as i32;
                 Circle::new(km(nodes[n as usize].xy), radius, color.mix(0.8).filled())
