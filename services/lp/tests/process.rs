@@ -1,0 +1,31 @@
+//! An `amod-lp` process serving a fleet over loopback TCP Zenoh gives the
+//! metrics of the embedded LP node.
+
+use std::process::{Command, Stdio};
+
+use sim_driver::run::Policy;
+
+#[path = "../../../tests/support/processes.rs"]
+mod support;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_separate_lp_process_gives_the_embedded_metrics() {
+    let (embedded, process) =
+        support::embedded_and_processes(Policy::Lp, "lp", |scenario, fleet, endpoint| {
+            vec![
+                Command::new(env!("CARGO_BIN_EXE_amod-lp"))
+                    .args(["--scenario", &scenario.display().to_string()])
+                    .args(["--fleet", fleet, "--connect", endpoint])
+                    .stdout(Stdio::null())
+                    .spawn(),
+            ]
+        })
+        .await;
+    assert!(embedded.rebalancing_km > 0.0, "LP moved no vehicle");
+    assert!(embedded.targets_applied > 0);
+    assert_eq!(embedded.rejected_messages, 0);
+    assert_eq!(
+        support::deterministic(&embedded),
+        support::deterministic(&process)
+    );
+}
