@@ -84,8 +84,9 @@ pub async fn collect(
 /// Revision of what a collection records, part of the cache key: raised
 /// whenever the simulator or the nodes change the data a collection yields
 /// for the same scenario (2: coverage treats vehicles driving to a coverage
-/// target as generators).
-pub const COLLECTION_REVISION: u32 = 2;
+/// target as generators; 3: but not those passing through to another
+/// region's target).
+pub const COLLECTION_REVISION: u32 = 3;
 
 /// Seed of the data collection (the same data serves every run's seed).
 pub const COLLECTION_SEED: u64 = 1_000_003;

@@ -323,7 +323,8 @@ pub async fn run_all(
             what.push((Some(row_index), seed));
         }
     }
-    if let (Some(deepc), Some(&seed)) = (&config.deepc_alpha0, config.seeds.first()) {
+    // At the smallest seed: the seed the figures show.
+    if let (Some(deepc), Some(&seed)) = (&config.deepc_alpha0, config.seeds.iter().min()) {
         jobs.push(Job {
             settings: job_settings(Policy::UpperLower, seed, scenario_vehicles, "alpha0"),
             deepc: Some(deepc.clone()),

@@ -766,6 +766,9 @@ async fn lp_answer(
         }
         ClockMode::Live { .. } => {
             while let Some(received) = bus.lp_targets.try_recv() {
+                if received.message.tick_seq < bus.first_window {
+                    continue;
+                }
                 match city_check(sim, None, &received.message) {
                     Ok(commands) => latest = Some(commands),
                     Err(reason) => bus.rejections.count(format!("lp/targets: {reason}")),

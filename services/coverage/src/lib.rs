@@ -431,7 +431,13 @@ impl State {
         let mut generators: Vec<Generator> = snapshot
             .vehicles
             .iter()
-            .filter(|v| v.status == v1::VehicleStatus::Idle as i32 && !taken.contains(&v.id))
+            // A vehicle whose coverage target lies in another region is only
+            // passing through: it belongs to its target region's node.
+            .filter(|v| {
+                v.status == v1::VehicleStatus::Idle as i32
+                    && !taken.contains(&v.id)
+                    && !self.leaving(v)
+            })
             .filter_map(|v| {
                 Some(Generator {
                     vehicle: v.id,

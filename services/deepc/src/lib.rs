@@ -454,7 +454,6 @@ pub async fn run(
                             history_forecast(&window.past, r, settings.horizon, step + 1)
                         }
                     };
-                    forecast_for.retain(|&s, _| s > step + 1);
                     deepc_plan(settings, &window.past, &forecast, &e)
                 }
             };
@@ -463,6 +462,8 @@ pub async fn run(
                 window.past.clear();
             }
             warmup_at.retain(|&s, _| s > step);
+            // Forecasts for steps already planned can never be used.
+            forecast_for.retain(|&s, _| s > step + 1);
             let plan = TransferPlan {
                 step: step + 1,
                 regions: r as u32,

@@ -143,6 +143,14 @@ impl State {
     fn handle(&mut self, seq: u64) -> Option<TargetBatch> {
         let tick = self.ticks.remove(&seq).unwrap_or_default();
         let snapshots = self.snapshots.remove(&seq).unwrap_or_default();
+        // Events of earlier ticks whose tick message was lost (live mode)
+        // still settle requests: read them first, in order.
+        let earlier: Vec<u64> = self.events.range(..seq).map(|(&s, _)| s).collect();
+        for s in earlier {
+            if let Some(events) = self.events.remove(&s) {
+                self.take_events(&events);
+            }
+        }
         let events = self.events.remove(&seq).unwrap_or_default();
         self.handled = seq;
         self.take_events(&events);
@@ -169,6 +177,21 @@ impl State {
         let mut targets = Vec::new();
         match amod_lp_core::assign(&costs, vehicles.len(), requests.len()) {
             Ok(assignment) => {
+                // Nothing is reserved: a vehicle sent earlier that gets no
+                // request now stops where it is.
+                let mut assigned = vec![false; vehicles.len()];
+                for &(v, _) in &assignment.pairs {
+                    assigned[v] = true;
+                }
+                for (v, &(id, _, _, heading)) in vehicles.iter().enumerate() {
+                    if !assigned[v] && heading != 0 {
+                        targets.push(v1::Target {
+                            vehicle_id: id,
+                            node: network.node(vehicles[v].1).osm_id,
+                            reason: v1::TargetReason::Stay as i32,
+                        });
+                    }
+                }
                 for (v, q) in assignment.pairs {
                     let (id, _, _, heading) = vehicles[v];
                     let origin = network.node(requests[q].1).osm_id;

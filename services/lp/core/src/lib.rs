@@ -12,9 +12,10 @@
 
 use pathfinding::kuhn_munkres::{Weights, kuhn_munkres_min};
 
-/// Largest travel time accepted, seconds: far beyond any city, small enough
-/// that a sum of `u32::MAX` costs in milliseconds cannot overflow an `i64`.
-pub const MAX_COST_S: f64 = 1.0e9;
+/// Largest travel time accepted, seconds (11.6 days: far beyond any city);
+/// in milliseconds an `i64` holds the sum of 9.2 · 10⁹ such costs, far more
+/// than any assignment has pairs.
+pub const MAX_COST_S: f64 = 1.0e6;
 
 /// Why an assignment cannot be computed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
