@@ -103,12 +103,7 @@ async fn measure(city: Arc<City>, case: &Case, seed: u64) -> anyhow::Result<Figu
         let (trigger, shutdown) = Shutdown::new();
         let (fleet_session, node_session): (Session, Session) = if case.bus == Bus::StandInTcp {
             // The fleet listens on a free loopback port; the stand-in connects.
-            let endpoint = format!("tcp/127.0.0.1:{}", amod_bus::free_local_port()?);
-            let listener = amod_bus::loopback_args(Some(endpoint.clone()), None)
-                .open()
-                .await?;
-            let connector = amod_bus::loopback_args(None, Some(endpoint)).open().await?;
-            (listener, connector)
+            amod_bus::linked_loopback_sessions().await?
         } else {
             let session = ZenohArgs::default().open().await?;
             (session.clone(), session)

@@ -117,9 +117,6 @@ pub enum ExperimentError {
         /// Why.
         cause: std::io::Error,
     },
-    /// No loopback port for a TCP-linked run.
-    #[error("no free loopback port: {0}")]
-    Port(std::io::Error),
     /// A run task died.
     #[error("a run task failed: {0}")]
     Task(String),
@@ -152,15 +149,7 @@ pub async fn run_embedded(
             let session = ZenohArgs::default().open().await?;
             (session.clone(), session)
         }
-        Link::LoopbackTcp => {
-            let port = amod_bus::free_local_port().map_err(ExperimentError::Port)?;
-            let endpoint = format!("tcp/127.0.0.1:{port}");
-            let fleet = amod_bus::loopback_args(Some(endpoint.clone()), None)
-                .open()
-                .await?;
-            let nodes = amod_bus::loopback_args(None, Some(endpoint)).open().await?;
-            (fleet, nodes)
-        }
+        Link::LoopbackTcp => amod_bus::linked_loopback_sessions().await?,
     };
     let result = launch::run_with_nodes(
         &fleet, &nodes, city, settings, deepc, true, shutdown, progress,

@@ -9,6 +9,7 @@ use amod_city::City;
 use amod_coverage_core::{Coverage, Generator, UNOWNED};
 use amod_sim_core::{Status, TargetReason, Vehicle};
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use crate::experiment::{ExperimentResults, ROWS, RunOutcome};
@@ -221,13 +222,7 @@ fn evolution(path: &Path, city: &City, runs: &[&RunOutcome], seed: u64) -> Resul
                 .legend(|(x, y)| {
                     PathElement::new(vec![(x, y), (x + 18, y)], BLACK.stroke_width(2))
                 });
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .label_font((FONT, 13))
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .draw()?;
+            legend(&mut chart, SeriesLabelPosition::UpperRight, 13, 0.85)?;
         }
         Ok(())
     })
@@ -383,14 +378,53 @@ fn cancellations(
                     Rectangle::new([(x, y - 6), (x + 16, y + 6)], color.filled())
                 });
         }
-        chart
-            .configure_series_labels()
-            .label_font((FONT, 15))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()?;
+        legend(&mut chart, SeriesLabelPosition::MiddleRight, 15, 0.85)?;
         Ok(())
     })
+}
+
+/// The chart of a map figure: coordinates in km, titled, axes east and north.
+type MapChart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// A map chart on `root` with `caption` at `size` points over `x` × `y` km.
+fn map_chart<'a, DB: DrawingBackend>(
+    root: &'a DrawingArea<DB, Shift>,
+    caption: impl AsRef<str>,
+    size: u32,
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+) -> Result<MapChart<'a, DB>, DrawingAreaErrorKind<DB::ErrorType>> {
+    let mut chart = ChartBuilder::on(root)
+        .caption(caption, (FONT, size))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(55)
+        .build_cartesian_2d(x, y)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("east, km")
+        .y_desc("north, km")
+        .label_style((FONT, 14))
+        .draw()?;
+    Ok(chart)
+}
+
+/// Draws the legend of `chart` at `position`: `size`-point text on white
+/// (`opacity` of the background), framed in black.
+pub fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+    size: u32,
+    opacity: f64,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .label_font((FONT, size))
+        .background_style(WHITE.mix(opacity))
+        .border_style(BLACK)
+        .draw()
 }
 
 /// The map's extent in km, with a margin.
@@ -425,11 +459,7 @@ fn map_size(city: &City, width: u32) -> (u32, u32) {
 }
 
 fn roads<DB: DrawingBackend>(
-    chart: &mut ChartContext<
-        '_,
-        DB,
-        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
-    >,
+    chart: &mut MapChart<'_, DB>,
     city: &City,
     tinted: bool,
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
@@ -497,25 +527,16 @@ fn snapshot_map(
         }),
     ];
     draw_png(path, map_size(city, 1200), |root| {
-        let mut chart = ChartBuilder::on(root)
-            .caption(
-                format!(
-                    "Fleet at minute {minute:.0} of the window, upper + lower ({}, seed {seed}); roads tinted by region",
-                    city.scenario.name
-                ),
-                (FONT, 20),
-            )
-            .margin(15)
-            .x_label_area_size(45)
-            .y_label_area_size(55)
-            .build_cartesian_2d(x.clone(), y.clone())?;
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_desc("east, km")
-            .y_desc("north, km")
-            .label_style((FONT, 14))
-            .draw()?;
+        let mut chart = map_chart(
+            root,
+            format!(
+                "Fleet at minute {minute:.0} of the window, upper + lower ({}, seed {seed}); roads tinted by region",
+                city.scenario.name
+            ),
+            20,
+            x.clone(),
+            y.clone(),
+        )?;
         roads(&mut chart, city, true)?;
         for (label, color, is) in states {
             let here: Vec<(f64, f64)> = snapshot
@@ -530,13 +551,7 @@ fn snapshot_map(
                 .label(format!("{label} ({count})"))
                 .legend(move |(x, y)| Circle::new((x + 8, y), 5, color.filled()));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerLeft)
-            .label_font((FONT, 15))
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK)
-            .draw()?;
+        legend(&mut chart, SeriesLabelPosition::LowerLeft, 15, 0.9)?;
         Ok(())
     })
 }
@@ -546,26 +561,17 @@ fn partition_map(path: &Path, city: &City) -> Result<(), FigureError> {
     let members = city.partition.members();
     let nodes = city.network.nodes();
     draw_png(path, map_size(city, 1200), |root| {
-        let mut chart = ChartBuilder::on(root)
-            .caption(
-                format!(
-                    "k-means partition of the road network into {} regions ({}; numbered west to east)",
-                    members.len(),
-                    city.scenario.name
-                ),
-                (FONT, 20),
-            )
-            .margin(15)
-            .x_label_area_size(45)
-            .y_label_area_size(55)
-            .build_cartesian_2d(x.clone(), y.clone())?;
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_desc("east, km")
-            .y_desc("north, km")
-            .label_style((FONT, 14))
-            .draw()?;
+        let mut chart = map_chart(
+            root,
+            format!(
+                "k-means partition of the road network into {} regions ({}; numbered west to east)",
+                members.len(),
+                city.scenario.name
+            ),
+            20,
+            x.clone(),
+            y.clone(),
+        )?;
         roads(&mut chart, city, false)?;
         for (r, m) in members.iter().enumerate() {
             let color = region_color(r);
@@ -590,13 +596,7 @@ fn partition_map(path: &Path, city: &City) -> Result<(), FigureError> {
                 (FONT, 34).into_font().color(&BLACK),
             )))?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerLeft)
-            .label_font((FONT, 15))
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK)
-            .draw()?;
+        legend(&mut chart, SeriesLabelPosition::LowerLeft, 15, 0.9)?;
         Ok(())
     })
 }
@@ -747,31 +747,22 @@ fn voronoi(path: &Path, city: &City, fleet: &[Vehicle]) -> Result<(), FigureErro
     let ratio = (y1 - y0 + 2.0 * m) / (x1 - x0 + 2.0 * m).max(1e-9);
     let size = (1100, (980.0 * ratio + 160.0).clamp(500.0, 1600.0) as u32);
     draw_png(path, size, |root| {
-        let mut chart = ChartBuilder::on(root)
-            .caption(
-                format!(
-                    "Coverage in region {region} ({}): r-limited graph Voronoi cells (r = {r_s:.0} s) of {} {}",
-                    city.scenario.name,
-                    generators.len(),
-                    if from_fleet {
-                        "idle vehicles of the snapshot"
-                    } else {
-                        "spread example vehicles"
-                    }
-                ),
-                (FONT, 18),
-            )
-            .margin(15)
-            .x_label_area_size(45)
-            .y_label_area_size(55)
-            .build_cartesian_2d((x0 - m)..(x1 + m), (y0 - m)..(y1 + m))?;
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_desc("east, km")
-            .y_desc("north, km")
-            .label_style((FONT, 14))
-            .draw()?;
+        let mut chart = map_chart(
+            root,
+            format!(
+                "Coverage in region {region} ({}): r-limited graph Voronoi cells (r = {r_s:.0} s) of {} {}",
+                city.scenario.name,
+                generators.len(),
+                if from_fleet {
+                    "idle vehicles of the snapshot"
+                } else {
+                    "spread example vehicles"
+                }
+            ),
+            18,
+            (x0 - m)..(x1 + m),
+            (y0 - m)..(y1 + m),
+        )?;
         chart.draw_series(
             city.network
                 .edges()
@@ -824,13 +815,7 @@ fn voronoi(path: &Path, city: &City, fleet: &[Vehicle]) -> Result<(), FigureErro
             )?
             .label("target: the cell's demand-weighted 1-median")
             .legend(|(x, y)| Cross::new((x + 8, y), 6, BLACK.stroke_width(3)));
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerLeft)
-            .label_font((FONT, 14))
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK)
-            .draw()?;
+        legend(&mut chart, SeriesLabelPosition::LowerLeft, 14, 0.9)?;
         Ok(())
     })
 }

@@ -177,14 +177,7 @@ async fn sweep(args: &SweepArgs) -> anyhow::Result<()> {
     let (trigger, shutdown) = Shutdown::new();
     amod_bus::trigger_on_signals(trigger);
     let started = std::time::Instant::now();
-    let mut progress = progress_printer("collecting data for DeePC".into());
-    let data = sim_driver::collect::cached_or_collect(
-        &city.scenario,
-        common.scenario.data_dir.as_deref(),
-        shutdown.clone(),
-        &mut progress,
-    )
-    .await?;
+    let data = common.scenario.deepc_data(&city, &shutdown).await?;
     let mut on_done = run_printer();
     let out = &common.out;
     let jobs = common.jobs;
@@ -302,14 +295,7 @@ async fn experiment(args: &ExperimentArgs) -> anyhow::Result<()> {
     let (trigger, shutdown) = Shutdown::new();
     amod_bus::trigger_on_signals(trigger);
     let started = std::time::Instant::now();
-    let mut progress = progress_printer("collecting data for DeePC".into());
-    let data = sim_driver::collect::cached_or_collect(
-        &city.scenario,
-        args.scenario.data_dir.as_deref(),
-        shutdown.clone(),
-        &mut progress,
-    )
-    .await?;
+    let data = args.scenario.deepc_data(&city, &shutdown).await?;
     let alpha = args.alpha.unwrap_or(city.scenario.upper.alpha);
     let deepc = sim_driver::collect::deepc_settings(&city, &data, alpha)?;
     let deepc_alpha0 = Some(sim_driver::collect::deepc_settings(&city, &data, 0.0)?);
@@ -357,6 +343,23 @@ impl ScenarioArgs {
         let scenario = Scenario::read(&self.scenario)?;
         City::load(&scenario, self.data_dir.as_deref())
             .with_context(|| format!("cannot load the city of {}", self.scenario.display()))
+    }
+
+    /// The DeePC data of `city`'s scenario: cached, or collected now (with
+    /// progress on stderr) and cached.
+    async fn deepc_data(
+        &self,
+        city: &City,
+        shutdown: &Shutdown,
+    ) -> anyhow::Result<amod_deepc::data::CollectedData> {
+        let mut progress = progress_printer("collecting data for DeePC".into());
+        Ok(sim_driver::collect::cached_or_collect(
+            &city.scenario,
+            self.data_dir.as_deref(),
+            shutdown.clone(),
+            &mut progress,
+        )
+        .await?)
     }
 }
 
@@ -603,14 +606,7 @@ async fn run(args: &RunArgs) -> anyhow::Result<()> {
     // DeePC needs collected data: cached, or collected first.
     let deepc =
         if matches!(args.policy, Policy::Upper | Policy::UpperLower) && !args.zenoh.is_external() {
-            let mut progress = progress_printer("collecting data for DeePC".into());
-            let data = sim_driver::collect::cached_or_collect(
-                &city.scenario,
-                args.scenario.data_dir.as_deref(),
-                shutdown.clone(),
-                &mut progress,
-            )
-            .await?;
+            let data = args.scenario.deepc_data(&city, &shutdown).await?;
             let alpha = args.alpha.unwrap_or(city.scenario.upper.alpha);
             let mut settings = sim_driver::collect::deepc_settings(&city, &data, alpha)?;
             if args.forecast == ForecastChoice::History {

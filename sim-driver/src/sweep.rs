@@ -13,7 +13,7 @@ use amod_deepc::data::CollectedData;
 use plotters::prelude::*;
 
 use crate::experiment::{self, ExperimentError, Job, JobResult, quantile};
-use crate::figures::{FONT, FigureError, draw_png};
+use crate::figures::{FONT, FigureError, draw_png, legend};
 use crate::fleet::Forecast;
 use crate::run::{Policy, RunReport};
 
@@ -180,13 +180,7 @@ where
         .label("mean")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLACK.stroke_width(2)));
     chart.draw_series(means.into_iter().map(|p| Circle::new(p, 3, BLACK.filled())))?;
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .label_font((FONT, 13))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()?;
+    legend(&mut chart, SeriesLabelPosition::LowerRight, 13, 0.85)?;
     Ok(())
 }
 
@@ -381,13 +375,7 @@ pub async fn noise(
             ))?
             .label(format!("no control, mean {none:.1} %"))
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], red.stroke_width(2)));
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .label_font((FONT, 14))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()?;
+        legend(&mut chart, SeriesLabelPosition::LowerRight, 14, 0.85)?;
         Ok(())
     })?;
     Ok(())

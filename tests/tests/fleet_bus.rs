@@ -30,18 +30,9 @@ fn short_city() -> Arc<City> {
 /// Two sessions: the fleet's, listening on a free loopback port, and the
 /// node's, connected to it.
 async fn linked_sessions() -> (Session, Session) {
-    let port = match amod_bus::free_local_port() {
-        Ok(p) => p,
-        Err(e) => panic!("no free port: {e}"),
-    };
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    let fleet = amod_bus::loopback_args(Some(endpoint.clone()), None)
-        .open()
-        .await;
-    let node = amod_bus::loopback_args(None, Some(endpoint)).open().await;
-    match (fleet, node) {
-        (Ok(f), Ok(n)) => (f, n),
-        (Err(e), _) | (_, Err(e)) => panic!("{e}"),
+    match amod_bus::linked_loopback_sessions().await {
+        Ok(pair) => pair,
+        Err(e) => panic!("{e}"),
     }
 }
 

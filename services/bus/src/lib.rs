@@ -26,6 +26,9 @@ pub enum BusError {
         /// Zenoh's message.
         message: String,
     },
+    /// No free loopback port could be had.
+    #[error("no free loopback port: {0}")]
+    Port(std::io::Error),
 }
 
 /// Wraps a zenoh error with what was being done.
@@ -142,6 +145,19 @@ pub fn free_local_port() -> std::io::Result<u16> {
     Ok(std::net::TcpListener::bind("127.0.0.1:0")?
         .local_addr()?
         .port())
+}
+
+/// Two sessions linked over loopback TCP: the first listens on a free port
+/// of 127.0.0.1, the second connects to it (for tests, benchmarks and runs
+/// whose messages must cross TCP).
+pub async fn linked_loopback_sessions() -> Result<(Session, Session), BusError> {
+    let endpoint = format!(
+        "tcp/127.0.0.1:{}",
+        free_local_port().map_err(BusError::Port)?
+    );
+    let listener = loopback_args(Some(endpoint.clone()), None).open().await?;
+    let connector = loopback_args(None, Some(endpoint)).open().await?;
+    Ok((listener, connector))
 }
 
 // ---------------------------------------------------------------------------
