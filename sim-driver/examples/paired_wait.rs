@@ -3,7 +3,9 @@
 //! `cargo run --release -p sim-driver --example paired_wait -- SCENARIO SEED`
 //! (relative data paths against `AMOD_DATA_DIR`). Prints, for `none` and
 //! `lower`, the mean wait over all answered requests, and over the requests
-//! both answered, with the mean match delay and pickup drive split out.
+//! both answered, with the mean match delay and pickup drive split out; the
+//! mean of each policy's k shortest waits (k = the smaller answered count);
+//! and the same per origin region.
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -24,6 +26,8 @@ async fn main() -> anyhow::Result<()> {
     let data = std::env::var_os("AMOD_DATA_DIR").map(std::path::PathBuf::from);
     let city = Arc::new(City::load(&scenario, data.as_deref())?);
     let mut outcomes = Vec::new();
+    // (origin, issued in the window) of every request: the same stream for both.
+    let mut stream: Vec<(u32, bool)> = Vec::new();
     for policy in [Policy::None, Policy::Lower] {
         let settings = RunSettings {
             policy,
@@ -57,6 +61,11 @@ async fn main() -> anyhow::Result<()> {
                 Some((matched? - issue, picked? - matched?))
             })
             .collect();
+        stream = sim
+            .requests()
+            .iter()
+            .map(|r| (r.origin, r.issue_s >= w0 && r.issue_s < w1))
+            .collect();
         outcomes.push((policy, per_request));
     }
     let mean = |xs: &[f64]| xs.iter().sum::<f64>() / xs.len().max(1) as f64;
@@ -87,6 +96,52 @@ async fn main() -> anyhow::Result<()> {
             both.len(),
             mean(&waits)
         );
+    }
+    // Equal-count comparison: the mean of each policy's k shortest waits,
+    // k = the smaller number answered, which removes the selection of the
+    // extra (hard) requests only one policy answers.
+    let sorted: Vec<Vec<f64>> = outcomes
+        .iter()
+        .map(|(_, o)| {
+            let mut w: Vec<f64> = o.iter().flatten().map(|(d, p)| d + p).collect();
+            w.sort_by(f64::total_cmp);
+            w
+        })
+        .collect();
+    let k = sorted.iter().map(Vec::len).min().unwrap_or(0);
+    for ((policy, _), w) in outcomes.iter().zip(&sorted) {
+        println!(
+            "{:<6} mean of its {k} shortest waits: {:6.1} s",
+            policy.name(),
+            mean(&w[..k])
+        );
+    }
+    // Per origin region: issued, answered, mean match delay and pickup drive.
+    let regions = city.partition.count();
+    println!("by origin region: issued | policy answered, delay + drive = wait");
+    for region in 0..regions {
+        let of_region: Vec<usize> = (0..outcomes[0].1.len())
+            .filter(|&r| {
+                stream[r].1 && city.partition.region_of[stream[r].0 as usize] as usize == region
+            })
+            .collect();
+        let issued = of_region.len();
+        let mut line = format!("region {region}: {issued:5}");
+        for (policy, o) in &outcomes {
+            let answered: Vec<(f64, f64)> = of_region.iter().filter_map(|&r| o[r]).collect();
+            let delay = mean(&answered.iter().map(|a| a.0).collect::<Vec<_>>());
+            let drive = mean(&answered.iter().map(|a| a.1).collect::<Vec<_>>());
+            line += &format!(
+                " | {} {:5} ({:5.1}%), {:5.1} + {:6.1} = {:6.1} s",
+                policy.name(),
+                answered.len(),
+                100.0 * answered.len() as f64 / issued.max(1) as f64,
+                delay,
+                drive,
+                delay + drive
+            );
+        }
+        println!("{line}");
     }
     let only_lower: Vec<f64> = (0..outcomes[1].1.len())
         .filter(|&r| outcomes[0].1[r].is_none())
