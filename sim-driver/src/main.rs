@@ -437,8 +437,10 @@ struct CollectArgs {
     /// Upper steps to record (the scenario's upper.t_d by default).
     #[arg(long)]
     steps: Option<usize>,
-    /// Seed of the fleet, the requests and the random ratios.
-    #[arg(long, default_value_t = 1)]
+    /// Seed of the fleet, the requests and the random ratios. The default is
+    /// the seed `run` collects its own (cached) data with, so that an
+    /// external `amod-deepc --data FILE` reproduces the one-process run.
+    #[arg(long, default_value_t = sim_driver::collect::COLLECTION_SEED)]
     seed: u64,
     /// The data file to write (JSON, see docs/deepc.md).
     #[arg(long, value_name = "FILE")]

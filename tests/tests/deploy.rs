@@ -1,0 +1,450 @@
+//! `deploy/compose.yaml` without Docker: its services' very commands, run as
+//! local processes around a Zenoh router opened here from
+//! `deploy/zenoh/router.json5`, every process a client of it through
+//! `deploy/zenoh/client.json5`. Container paths are mapped to the host
+//! through each service's volumes; the compose variables choose a short
+//! scenario and a fleet name of this test's own. The run must give the
+//! metrics of the same run with every node embedded.
+//!
+//! The binaries are the workspace's (`cargo test --workspace` builds them
+//! all before any test runs); after `cargo test -p amod-tests` alone they
+//! may be missing or stale.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use amod_bus::Shutdown;
+use amod_city::{City, Scenario};
+use amod_tests::{workspace_file, workspace_root};
+use serde_yaml::Value;
+use sim_driver::fleet::ClockMode;
+use sim_driver::run::{Policy, RunSettings};
+
+/// One service of the compose file, as far as this test needs it.
+#[derive(Debug)]
+struct Service {
+    image: Option<String>,
+    command: Vec<String>,
+    /// (host, container) pairs.
+    volumes: Vec<(String, String)>,
+    /// (service, condition).
+    depends_on: Vec<(String, String)>,
+}
+
+fn fail<T>(what: &str) -> T {
+    panic!("deploy/compose.yaml: {what}")
+}
+
+fn text(value: &Value, what: &str) -> String {
+    match value {
+        Value::String(s) => s.clone(),
+        _ => fail(&format!("{what} is not a string")),
+    }
+}
+
+/// `${NAME:-default}` and `${NAME}`, as compose interpolates them.
+fn interpolate(input: &str, vars: &HashMap<&str, String>) -> String {
+    let mut out = String::new();
+    let mut rest = input;
+    while let Some(start) = rest.find("${") {
+        out.push_str(&rest[..start]);
+        let Some(end) = rest[start..].find('}') else {
+            return fail(&format!("unclosed variable in {input:?}"));
+        };
+        let inner = &rest[start + 2..start + end];
+        let (name, default) = inner.split_once(":-").unwrap_or((inner, ""));
+        out.push_str(vars.get(name).map_or(default, String::as_str));
+        rest = &rest[start + end + 1..];
+    }
+    out.push_str(rest);
+    out
+}
+
+fn services(vars: &HashMap<&str, String>) -> BTreeMap<String, Service> {
+    let path = workspace_file("deploy/compose.yaml");
+    let source = match std::fs::read_to_string(&path) {
+        Ok(s) => s,
+        Err(e) => panic!("{}: {e}", path.display()),
+    };
+    let mut root: Value = match serde_yaml::from_str(&source) {
+        Ok(v) => v,
+        Err(e) => fail(&format!("not YAML: {e}")),
+    };
+    if let Err(e) = root.apply_merge() {
+        fail::<()>(&format!("merge keys: {e}"));
+    }
+    let Some(Value::Mapping(list)) = root.get("services") else {
+        return fail("no services");
+    };
+    let mut out = BTreeMap::new();
+    for (name, body) in list {
+        let name = text(name, "a service name");
+        let image = body.get("image").map(|v| text(v, "image"));
+        let command = match body.get("command") {
+            Some(Value::Sequence(items)) => items
+                .iter()
+                .map(|i| interpolate(&text(i, "a command item"), vars))
+                .collect(),
+            None => Vec::new(),
+            Some(_) => fail(&format!("{name}: command is not in the list form")),
+        };
+        let volumes = match body.get("volumes") {
+            Some(Value::Sequence(items)) => items
+                .iter()
+                .map(|i| {
+                    let spec = interpolate(&text(i, "a volume"), vars);
+                    let mut parts = spec.split(':');
+                    match (parts.next(), parts.next()) {
+                        (Some(host), Some(container)) => (host.to_owned(), container.to_owned()),
+                        _ => fail(&format!("{name}: volume {spec:?} is not host:container")),
+                    }
+                })
+                .collect(),
+            _ => Vec::new(),
+        };
+        let depends_on = match body.get("depends_on") {
+            Some(Value::Mapping(deps)) => deps
+                .iter()
+                .map(|(d, c)| {
+                    let condition = c
+                        .get("condition")
+                        .map_or_else(|| "service_started".to_owned(), |v| text(v, "condition"));
+                    (text(d, "a dependency"), condition)
+                })
+                .collect(),
+            None => Vec::new(),
+            Some(_) => fail(&format!("{name}: depends_on is not a mapping")),
+        };
+        out.insert(
+            name,
+            Service {
+                image,
+                command,
+                volumes,
+                depends_on,
+            },
+        );
+    }
+    out
+}
+
+/// The host path of a container path, through the service's volumes: bind
+/// mounts relative to `deploy/`, named volumes in `scratch`.
+fn host_path(service: &Service, arg: &str, scratch: &Path) -> String {
+    for (host, container) in &service.volumes {
+        if let Some(rest) = arg.strip_prefix(container.as_str()) {
+            let base = if host.starts_with('.') || host.starts_with('/') {
+                workspace_file("deploy").join(host)
+            } else {
+                scratch.join(host)
+            };
+            return format!("{}{rest}", base.display());
+        }
+    }
+    arg.to_owned()
+}
+
+/// The workspace binary `name`, next to this test's own directory.
+fn binary(name: &str) -> PathBuf {
+    let exe = match std::env::current_exe() {
+        Ok(e) => e,
+        Err(e) => panic!("{e}"),
+    };
+    // target/<profile>/deps/<this test> → target/<profile>/<name>
+    let path = exe
+        .parent()
+        .and_then(Path::parent)
+        .map(|dir| dir.join(name))
+        .unwrap_or_default();
+    if !path.is_file() {
+        panic!(
+            "{} is missing: build the workspace's binaries first (cargo test --workspace does)",
+            path.display()
+        );
+    }
+    path
+}
+
+/// The scenario: the built-in city (five regions, like the compose file's
+/// five region nodes) with test-size DeePC data (T_d = 400, enough for
+/// plans that move vehicles) and a one-hour window.
+fn short_scenario(path: &Path) -> Scenario {
+    let text = match std::fs::read_to_string(workspace_file("scenarios/builtin.toml")) {
+        Ok(t) => t,
+        Err(e) => panic!("{e}"),
+    };
+    let text = format!(
+        "{text}\n[time]\nwarmup_s = 1800.0\nwindow_s = 3600.0\n\n[upper]\nt_d = 400\nt_ini = 3\nhorizon = 2\n"
+    );
+    if let Err(e) = std::fs::write(path, &text) {
+        panic!("{}: {e}", path.display());
+    }
+    match Scenario::read(path) {
+        Ok(s) => s,
+        Err(e) => panic!("{e}"),
+    }
+}
+
+/// Stops the processes when the test ends, whatever happens.
+struct Processes(Vec<(String, Child)>);
+
+impl Drop for Processes {
+    fn drop(&mut self) {
+        for (_, child) in &mut self.0 {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
+/// A run report's JSON without its timing keys, and without `sum_u`, which
+/// only an embedded DeePC node reports.
+fn deterministic(mut json: serde_json::Value) -> serde_json::Value {
+    if let Some(map) = json.as_object_mut() {
+        map.retain(|k, _| {
+            !(k == "wall_s" || k == "sum_u" || k.ends_with("_ms") || k.ends_with("_us"))
+        });
+    }
+    json
+}
+
+fn zenoh_version_in_lockfile() -> String {
+    let lock = match std::fs::read_to_string(workspace_file("Cargo.lock")) {
+        Ok(t) => t,
+        Err(e) => panic!("{e}"),
+    };
+    lock.split("[[package]]")
+        .find(|p| p.contains("\nname = \"zenoh\"\n"))
+        .and_then(|p| p.lines().find_map(|l| l.strip_prefix("version = ")))
+        .map(|v| v.trim_matches('"').to_owned())
+        .unwrap_or_default()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_compose_services_run_as_processes_give_the_embedded_metrics() {
+    let scratch = std::env::temp_dir().join(format!("amod-deploy-{}", std::process::id()));
+    if let Err(e) = std::fs::create_dir_all(&scratch) {
+        panic!("{}: {e}", scratch.display());
+    }
+    let scenario_path = scratch.join("short.toml");
+    let scenario = short_scenario(&scenario_path);
+    let fleet = format!("deploy-{}", std::process::id());
+    let vars = HashMap::from([
+        ("AMOD_SCENARIO", scenario_path.display().to_string()),
+        ("AMOD_FLEET", fleet.clone()),
+    ]);
+    let compose = services(&vars);
+    // Named volumes are directories of the scratch folder.
+    for (host, _) in compose.values().flat_map(|s| &s.volumes) {
+        if !(host.starts_with('.') || host.starts_with('/'))
+            && let Err(e) = std::fs::create_dir_all(scratch.join(host))
+        {
+            panic!("{e}");
+        }
+    }
+
+    // The router: the zenoh version amod is built with, its configuration
+    // file, opened here on a free loopback port instead of 7447.
+    let Some(router) = compose.get("router") else {
+        return fail("no router service");
+    };
+    assert_eq!(
+        router.image.as_deref(),
+        Some(format!("eclipse/zenoh:{}", zenoh_version_in_lockfile()).as_str()),
+        "the router image must be the zenoh version of Cargo.lock"
+    );
+    let config_arg = match router.command.as_slice() {
+        [flag, file] if flag == "-c" => file.clone(),
+        other => fail(&format!("router command {other:?} is not [-c, FILE]")),
+    };
+    let router_config = host_path(router, &config_arg, &scratch);
+    let mut config = match zenoh::Config::from_file(&router_config) {
+        Ok(c) => c,
+        Err(e) => panic!("{router_config}: {e}"),
+    };
+    let port = match amod_bus::free_local_port() {
+        Ok(p) => p,
+        Err(e) => panic!("{e}"),
+    };
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    if let Err(e) = config.insert_json5("listen/endpoints", &format!("[\"{endpoint}\"]")) {
+        panic!("{e}");
+    }
+    let router_session = match amod_bus::open(config).await {
+        Ok(s) => s,
+        Err(e) => panic!("opening the router: {e}"),
+    };
+
+    // Every other service: its command with host paths, reaching the router
+    // here (`--connect` replaces the client file's endpoint).
+    let command_of = |name: &str| -> Command {
+        let service = &compose[name];
+        let Some((program, args)) = service.command.split_first() else {
+            return fail(&format!("{name} has no command"));
+        };
+        let mut command = Command::new(binary(program));
+        command
+            .args(args.iter().map(|a| host_path(service, a, &scratch)))
+            .args(["--connect", &endpoint])
+            .current_dir(workspace_root())
+            .env("RUST_LOG", "warn")
+            .stdin(Stdio::null());
+        command
+    };
+    let region_nodes: Vec<&String> = compose
+        .iter()
+        .filter(|(_, s)| s.command.first().map(String::as_str) == Some("amod-coverage"))
+        .map(|(n, _)| n)
+        .collect();
+    assert_eq!(
+        region_nodes.len(),
+        scenario.regions.count,
+        "one region node per region"
+    );
+    for name in ["collect", "deepc", "fleet"] {
+        assert!(compose.contains_key(name), "no {name} service");
+    }
+    assert!(
+        compose["deepc"]
+            .depends_on
+            .contains(&("collect".into(), "service_completed_successfully".into())),
+        "deepc must wait for the collection to finish"
+    );
+
+    // collect (a one-shot job; its output file is what deepc reads), then
+    // the nodes, then the fleet, as depends_on orders them. `collect`
+    // takes no Zenoh flags of its own: it runs the fleet embedded.
+    let collect = &compose["collect"];
+    let Some((program, args)) = collect.command.split_first() else {
+        return fail("collect has no command");
+    };
+    let collected = Command::new(binary(program))
+        .args(args.iter().map(|a| host_path(collect, a, &scratch)))
+        .current_dir(workspace_root())
+        .env("RUST_LOG", "warn")
+        .output();
+    match collected {
+        Ok(o) if o.status.success() => {}
+        Ok(o) => panic!(
+            "collect failed ({}): {}",
+            o.status,
+            String::from_utf8_lossy(&o.stderr)
+        ),
+        Err(e) => panic!("cannot run collect: {e}"),
+    }
+    let mut nodes = Processes(Vec::new());
+    for name in std::iter::once(&"deepc".to_owned()).chain(region_nodes.iter().copied()) {
+        match command_of(name).spawn() {
+            Ok(child) => nodes.0.push((name.clone(), child)),
+            Err(e) => panic!("cannot start {name}: {e}"),
+        }
+    }
+    let output = command_of("fleet").stderr(Stdio::inherit()).output();
+    let output = match output {
+        Ok(o) if o.status.success() => o,
+        Ok(o) => panic!("fleet failed: {}", o.status),
+        Err(e) => panic!("cannot run the fleet: {e}"),
+    };
+    let deployed: serde_json::Value = match serde_json::from_slice(&output.stdout) {
+        Ok(v) => v,
+        Err(e) => panic!("the fleet's stdout is not its JSON report: {e}"),
+    };
+
+    // SIGTERM stops every node cleanly.
+    for (name, child) in &mut nodes.0 {
+        let _ = Command::new("kill")
+            .args(["-TERM", &child.id().to_string()])
+            .status();
+        let deadline = Instant::now() + Duration::from_secs(20);
+        loop {
+            match child.try_wait() {
+                Ok(Some(status)) => {
+                    assert!(status.success(), "{name} stopped with {status}");
+                    break;
+                }
+                Ok(None) if Instant::now() < deadline => {
+                    std::thread::sleep(Duration::from_millis(50));
+                }
+                other => panic!("{name} did not stop on SIGTERM: {other:?}"),
+            }
+        }
+    }
+    drop(nodes);
+    let _ = router_session.close().await;
+
+    // The same run embedded, on data collected the way `collect` does.
+    let city = match City::load(&scenario, None) {
+        Ok(c) => Arc::new(c),
+        Err(e) => panic!("{e}"),
+    };
+    let data =
+        match amod_deepc::data::CollectedData::read(&scratch.join("amod-state/collected.json")) {
+            Ok(d) => d,
+            Err(e) => panic!("{e}"),
+        };
+    let deepc = match sim_driver::collect::deepc_settings(&city, &data, scenario.upper.alpha) {
+        Ok(d) => d,
+        Err(e) => panic!("{e}"),
+    };
+    let session = match amod_bus::ZenohArgs::default().open().await {
+        Ok(s) => s,
+        Err(e) => panic!("{e}"),
+    };
+    let settings = RunSettings {
+        policy: Policy::UpperLower,
+        seed: 1,
+        vehicles: scenario.fleet.vehicles,
+        mode: ClockMode::Lockstep {
+            answer_timeout: Duration::from_secs(20),
+        },
+        fleet: format!("{fleet}-embedded"),
+        startup_timeout: Duration::from_secs(30),
+        forecast: Default::default(),
+        warmup: Default::default(),
+    };
+    let (_trigger, shutdown) = Shutdown::new();
+    let embedded = match sim_driver::launch::run_with_nodes(
+        &session,
+        &session,
+        &city,
+        &settings,
+        Some(deepc),
+        true,
+        shutdown,
+        &mut |_, _| {},
+    )
+    .await
+    {
+        Ok((report, _)) => report,
+        Err(e) => panic!("the embedded run: {e}"),
+    };
+    let _ = session.close().await;
+    let _ = std::fs::remove_dir_all(&scratch);
+
+    let embedded = deterministic(serde_json::to_value(&embedded).unwrap_or_default());
+    let deployed = deterministic(deployed);
+    assert_eq!(deployed["policy"], "upper+lower");
+    assert_eq!(deployed["rejected_messages"], 0);
+    assert!(
+        deployed["answer_rate"].as_f64().unwrap_or(0.0) > 0.0,
+        "nothing answered"
+    );
+    // The plans moved vehicles between regions: the path through DeePC and
+    // the region nodes' transfers was exercised, not only coverage.
+    let relocated: u64 = deployed["relocations"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|row| row.as_array())
+        .flatten()
+        .filter_map(serde_json::Value::as_u64)
+        .sum();
+    assert!(relocated > 0, "no vehicle was sent to another region");
+    assert_eq!(
+        deployed, embedded,
+        "the compose services give other metrics than the embedded run"
+    );
+}
