@@ -7,13 +7,11 @@
 //! time of the nearest available (empty) vehicle, and the share of origins
 //! with one within `T_w`; per origin region and overall.
 
-use std::sync::Arc;
-use std::time::Duration;
-
 use amod_bus::{Shutdown, ZenohArgs};
 use amod_city::{City, Scenario};
-use sim_driver::fleet::ClockMode;
-use sim_driver::run::{Policy, RunSettings};
+use sim_driver::experiment::job_settings;
+use sim_driver::run::Policy;
+use std::sync::Arc;
 
 #[tokio::main]
 async fn main() -> anyhow::Result<()> {
@@ -50,18 +48,7 @@ async fn main() -> anyhow::Result<()> {
         let mut rows: Vec<Vec<(f64, f64, usize)>> = Vec::new();
         let mut t = w0 + 900.0;
         while t < w1 {
-            let settings = RunSettings {
-                policy,
-                seed,
-                vehicles: scenario.fleet.vehicles,
-                mode: ClockMode::Lockstep {
-                    answer_timeout: Duration::from_secs(10),
-                },
-                fleet: format!("quality-{}", policy.name()),
-                startup_timeout: Duration::from_secs(10),
-                forecast: Default::default(),
-                warmup: Default::default(),
-            };
+            let settings = job_settings(policy, seed, scenario.fleet.vehicles, "quality");
             let session = ZenohArgs::default().open().await?;
             let (trigger, shutdown) = Shutdown::new();
             let embedded = sim_driver::launch::spawn_for_run(

@@ -7,13 +7,11 @@
 //! mean of each policy's k shortest waits (k = the smaller answered count);
 //! and the same per origin region.
 
-use std::sync::Arc;
-use std::time::Duration;
-
-use amod_bus::{Shutdown, ZenohArgs};
+use amod_bus::Shutdown;
 use amod_city::{City, Scenario};
-use sim_driver::fleet::ClockMode;
-use sim_driver::run::{Policy, RunSettings};
+use sim_driver::experiment::{Link, job_settings, run_embedded};
+use sim_driver::run::Policy;
+use std::sync::Arc;
 
 #[tokio::main]
 async fn main() -> anyhow::Result<()> {
@@ -29,27 +27,17 @@ async fn main() -> anyhow::Result<()> {
     // (origin, issued in the window) of every request: the same stream for both.
     let mut stream: Vec<(u32, bool)> = Vec::new();
     for policy in [Policy::None, Policy::Lower] {
-        let settings = RunSettings {
-            policy,
-            seed,
-            vehicles: scenario.fleet.vehicles,
-            mode: ClockMode::Lockstep {
-                answer_timeout: Duration::from_secs(10),
-            },
-            fleet: format!("paired-{}", policy.name()),
-            startup_timeout: Duration::from_secs(10),
-            forecast: Default::default(),
-            warmup: Default::default(),
-        };
-        let session = ZenohArgs::default().open().await?;
-        let (trigger, shutdown) = Shutdown::new();
-        let embedded =
-            sim_driver::launch::spawn_for_run(&session, &city, &settings, None, true, &shutdown);
-        let (_, sim) =
-            sim_driver::run::run(&session, city.clone(), &settings, shutdown, &mut |_, _| {})
-                .await?;
-        trigger.trigger();
-        embedded.join().await?;
+        let settings = job_settings(policy, seed, scenario.fleet.vehicles, "paired");
+        let (_trigger, shutdown) = Shutdown::new();
+        let (_, sim) = run_embedded(
+            &city,
+            &settings,
+            None,
+            Link::Shared,
+            shutdown,
+            &mut |_, _| {},
+        )
+        .await?;
         let (w0, w1) = sim.params().window;
         let per_request: Vec<Option<(f64, f64)>> = (0..sim.requests().len())
             .map(|r| {

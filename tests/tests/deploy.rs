@@ -20,8 +20,8 @@ use amod_bus::Shutdown;
 use amod_city::{City, Scenario};
 use amod_tests::{workspace_file, workspace_root};
 use serde_yaml::Value;
-use sim_driver::fleet::ClockMode;
-use sim_driver::run::{Policy, RunSettings};
+use sim_driver::experiment::{Link, job_settings, run_embedded};
+use sim_driver::run::Policy;
 
 /// One service of the compose file, as far as this test needs it.
 #[derive(Debug)]
@@ -389,30 +389,13 @@ async fn the_compose_services_run_as_processes_give_the_embedded_metrics() {
         Ok(d) => d,
         Err(e) => panic!("{e}"),
     };
-    let session = match amod_bus::ZenohArgs::default().open().await {
-        Ok(s) => s,
-        Err(e) => panic!("{e}"),
-    };
-    let settings = RunSettings {
-        policy: Policy::UpperLower,
-        seed: 1,
-        vehicles: scenario.fleet.vehicles,
-        mode: ClockMode::Lockstep {
-            answer_timeout: Duration::from_secs(20),
-        },
-        fleet: format!("{fleet}-embedded"),
-        startup_timeout: Duration::from_secs(30),
-        forecast: Default::default(),
-        warmup: Default::default(),
-    };
+    let settings = job_settings(Policy::UpperLower, 1, scenario.fleet.vehicles, &fleet);
     let (_trigger, shutdown) = Shutdown::new();
-    let embedded = match sim_driver::launch::run_with_nodes(
-        &session,
-        &session,
+    let embedded = match run_embedded(
         &city,
         &settings,
         Some(deepc),
-        true,
+        Link::Shared,
         shutdown,
         &mut |_, _| {},
     )
@@ -421,7 +404,6 @@ async fn the_compose_services_run_as_processes_give_the_embedded_metrics() {
         Ok((report, _)) => report,
         Err(e) => panic!("the embedded run: {e}"),
     };
-    let _ = session.close().await;
     let _ = std::fs::remove_dir_all(&scratch);
 
     let embedded = deterministic(serde_json::to_value(&embedded).unwrap_or_default());
