@@ -97,6 +97,10 @@ pub struct NodeStats {
     pub skipped: u64,
     /// Ticks left unanswered by a warm-up-only node after the warm-up.
     pub after_warmup: u64,
+    /// Live mode: upper steps whose plan had not come when a later tick
+    /// was in; the node went on without it (a late plan comes into force
+    /// at the next tick).
+    pub plans_missed: u64,
 }
 
 /// The request counts of the upper step in progress.
@@ -134,6 +138,8 @@ struct State {
     /// The last tick whose request counts are taken.
     reported: u64,
     counts: StepCounts,
+    /// The upper step in progress (the one after the last upper tick handled).
+    step_in_progress: u64,
     plan: Option<PlanInForce>,
     rejections: Rejections,
     stats: NodeStats,
@@ -253,7 +259,9 @@ impl State {
     }
 
     /// The next reported tick whose targets can be computed: at an upper
-    /// step with a plan expected, once the plan for the next step is in.
+    /// step with a plan expected, once the plan for the next step is in; in
+    /// live mode also once a later tick is in (the plan is late or lost:
+    /// the node acts with what it has).
     fn ready(&self) -> Option<u64> {
         let (&seq, tick) = self.ticks.iter().next()?;
         if seq > self.reported {
@@ -262,6 +270,7 @@ impl State {
         if tick.upper_due
             && self.config.plans(tick)
             && !self.plans.contains_key(&(tick.upper_step + 1))
+            && (tick.lockstep || self.reported <= seq)
         {
             return None;
         }
@@ -281,7 +290,11 @@ impl State {
             self.plan = None;
         }
         if tick.upper_due {
+            self.step_in_progress = tick.upper_step + 1;
             let plan = self.plans.remove(&(tick.upper_step + 1));
+            if plan.is_none() && self.config.plans(&tick) {
+                self.stats.plans_missed += 1;
+            }
             self.plan = plan
                 .filter(|_| self.config.plans(&tick))
                 .map(|p| self.region_plan(&p));
@@ -289,6 +302,18 @@ impl State {
             if let Some(plan) = self.plan.clone() {
                 commands.extend(self.start_transfers(&tick, &snapshot, &plan));
             }
+        } else if self.config.plans(&tick)
+            && self
+                .plan
+                .as_ref()
+                .is_none_or(|p| p.step < self.step_in_progress)
+            && let Some(late) = self.plans.remove(&self.step_in_progress)
+        {
+            // Live mode: the plan of the step in progress came after its
+            // upper tick; it is in force from now.
+            let plan = self.region_plan(&late);
+            self.plan = Some(plan.clone());
+            commands.extend(self.start_transfers(&tick, &snapshot, &plan));
         }
         if let Some(plan) = self.plan.clone() {
             commands.extend(self.newly_empty_transfers(&tick, &snapshot, &plan, &commands));
@@ -528,6 +553,7 @@ pub async fn run(
         handled: 0,
         reported: 0,
         counts: StepCounts::default(),
+        step_in_progress: 0,
         plan: None,
         rejections: rejections.clone(),
         stats: NodeStats::default(),

@@ -1,0 +1,194 @@
+//! A region node in live mode acts with what it has: when the upper layer's
+//! plan for an upper step does not come (a slow or absent DeePC node), the
+//! node goes on giving coverage targets at the next ticks instead of waiting
+//! for it, and a plan that comes late is put in force at the next tick.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use amod_bus::{Rejections, Shutdown, Subscription, ZenohArgs};
+use amod_city::{City, Scenario};
+use amod_coverage::NodeConfig;
+use amod_proto::Keys;
+use amod_proto::v1::{
+    self, RegionVehicles, RequestEvents, SolverStatus, TargetBatch, Tick, TransferPlan,
+    VehicleState,
+};
+
+const REGION: u32 = 0;
+
+fn city() -> Arc<City> {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenarios/builtin.toml");
+    let scenario = match Scenario::read(std::path::Path::new(path)) {
+        Ok(s) => s,
+        Err(e) => panic!("{e}"),
+    };
+    match City::load(&scenario, None) {
+        Ok(c) => Arc::new(c),
+        Err(e) => panic!("{e}"),
+    }
+}
+
+fn tick(seq: u64, upper_step: u64) -> Tick {
+    Tick {
+        seq,
+        sim_time_ms: seq * 30_000,
+        lower_due: true,
+        upper_due: upper_step != 0,
+        upper_step,
+        run_seed: 5,
+        lockstep: false,
+        warmup: false,
+    }
+}
+
+/// A plan for `step` sending every empty vehicle of region 0 to region 1.
+fn plan(step: u64, regions: usize) -> TransferPlan {
+    let mut transfers = vec![0.0; regions * regions];
+    let mut ratios = vec![0.0; regions * regions];
+    for i in 0..regions {
+        ratios[i * regions + i] = 1.0;
+    }
+    transfers[1] = 100.0;
+    ratios[0] = 0.0;
+    ratios[1] = 1.0;
+    TransferPlan {
+        step,
+        regions: regions as u32,
+        transfers,
+        ratios,
+        status: SolverStatus::Solved as i32,
+        objective: 0.0,
+        optimum: vec![0.0; regions * regions],
+        solve_time_us: 1,
+    }
+}
+
+async fn next_batch(batches: &mut Subscription<TargetBatch>) -> TargetBatch {
+    match tokio::time::timeout(Duration::from_secs(10), batches.recv()).await {
+        Ok(Some(b)) => b.message,
+        _ => panic!("no target batch within 10 s"),
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_missing_plan_does_not_stall_the_region_node_in_live_mode() {
+    let city = city();
+    let fleet = format!("live-{}", std::process::id());
+    let keys = match Keys::new(&fleet) {
+        Ok(k) => k,
+        Err(e) => panic!("{e}"),
+    };
+    let session = match ZenohArgs::default().open().await {
+        Ok(s) => s,
+        Err(e) => panic!("{e}"),
+    };
+    let mut batches: Subscription<TargetBatch> = match Subscription::new(
+        &session,
+        &keys.region_targets(REGION),
+        Rejections::default(),
+    )
+    .await
+    {
+        Ok(s) => s,
+        Err(e) => panic!("{e}"),
+    };
+    let (trigger, shutdown) = Shutdown::new();
+    let config = NodeConfig {
+        fleet: fleet.clone(),
+        region: REGION,
+        coverage: true,
+        expect_plan: true,
+        radius_s: 300.0,
+        warmup_only: false,
+    };
+    let node = tokio::spawn(amod_coverage::run(
+        session.clone(),
+        city.clone(),
+        config,
+        shutdown,
+    ));
+    tokio::time::sleep(Duration::from_millis(500)).await;
+
+    // Three idle vehicles standing in region 0, at different nodes.
+    let members = &city.partition.members()[REGION as usize];
+    let vehicles: Vec<VehicleState> = (0..3u32)
+        .map(|i| {
+            let node = city
+                .network
+                .node(members[(i as usize) * 97 % members.len()])
+                .osm_id;
+            VehicleState {
+                id: i + 1,
+                node,
+                next_node: node,
+                eta_s: 0.0,
+                status: v1::VehicleStatus::Idle as i32,
+                newly_empty: false,
+                target_node: 0,
+            }
+        })
+        .collect();
+    let publish = |seq: u64, upper_step: u64| {
+        let session = session.clone();
+        let keys = keys.clone();
+        let vehicles = vehicles.clone();
+        async move {
+            let snapshot = RegionVehicles {
+                tick_seq: seq,
+                region: REGION,
+                vehicles,
+            };
+            let events = RequestEvents {
+                tick_seq: seq,
+                events: Vec::new(),
+            };
+            for result in [
+                amod_bus::put(&session, &keys.clock(), &tick(seq, upper_step)).await,
+                amod_bus::put(&session, &keys.region_vehicles(REGION), &snapshot).await,
+                amod_bus::put(&session, &keys.requests(), &events).await,
+            ] {
+                if let Err(e) = result {
+                    panic!("{e}");
+                }
+            }
+        }
+    };
+    // Tick 1: an ordinary tick.
+    publish(1, 0).await;
+    assert_eq!(next_batch(&mut batches).await.tick_seq, 1);
+    // Tick 2 ends upper step 1; the plan for step 2 never comes. Once tick
+    // 3 is in, the node answers tick 2 without it, then tick 3.
+    publish(2, 1).await;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    publish(3, 0).await;
+    let second = next_batch(&mut batches).await;
+    let third = next_batch(&mut batches).await;
+    assert_eq!((second.tick_seq, third.tick_seq), (2, 3));
+    let relocating = |b: &TargetBatch| {
+        b.targets
+            .iter()
+            .filter(|t| t.reason == v1::TargetReason::Relocate as i32)
+            .count()
+    };
+    assert_eq!(relocating(&second) + relocating(&third), 0);
+    // The plan for step 2 comes late: it is in force from the next tick,
+    // which sends the three vehicles to region 1.
+    if let Err(e) = amod_bus::put(&session, &keys.plan(), &plan(2, city.partition.count())).await {
+        panic!("{e}");
+    }
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    publish(4, 0).await;
+    let fourth = next_batch(&mut batches).await;
+    assert_eq!(fourth.tick_seq, 4);
+    assert_eq!(relocating(&fourth), 3, "{fourth:?}");
+
+    trigger.trigger();
+    let stats = match node.await {
+        Ok(Ok(stats)) => stats,
+        other => panic!("{other:?}"),
+    };
+    assert_eq!(stats.ticks, 4);
+    assert_eq!(stats.plans_missed, 1);
+    assert!(stats.rejected.is_empty(), "{:?}", stats.rejected);
+}
