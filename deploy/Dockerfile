@@ -1,3 +1,4 @@
+# syntax=docker/dockerfile:1
 # One image with every amod binary: amod-sim (the fleet simulator and the
 # experiment runner), amod-coverage, amod-deepc and amod-lp, plus the
 # scenario files. Build from the repository root:
@@ -10,7 +11,11 @@
 FROM rust:1.95-bookworm AS build
 WORKDIR /src
 COPY . .
-RUN cargo build --release --locked \
+# The registry and the target folder are BuildKit caches: a change to the
+# sources rebuilds only what it touches, not zenoh and the rest.
+RUN --mount=type=cache,target=/usr/local/cargo/registry \
+    --mount=type=cache,target=/src/target \
+    cargo build --release --locked \
         -p sim-driver -p amod-coverage -p amod-deepc -p amod-lp \
     && mkdir /out \
     && cp target/release/amod-sim target/release/amod-coverage \

@@ -1,16 +1,19 @@
 # amod as separate services: the full hierarchy (policy upper+lower) with
 # every node in a container of its own, all clients of one Zenoh router.
 #
-#   docker compose -f deploy/compose.yaml up --build --exit-code-from fleet
+#   docker compose -f deploy/compose.yaml up --build --exit-code-from fleet fleet
 #
-# `collect` records the DeePC data first (a few minutes at the paper's
+# (Naming `fleet` last starts it with everything it depends on but attaches
+# only to it, so the one-shot `collect` finishing does not stop the stack.)
+# `collect` records the DeePC data first (one to two minutes at the paper's
 # T_d = 3000); `fleet` then runs the simulation, prints its metrics as JSON
 # and exits, which stops the others. Variables (with their defaults):
 #   AMOD_SCENARIO   scenario file inside the image (scenarios/builtin.toml)
 #   AMOD_SEED       seed of the fleet and the requests (1)
 #   AMOD_FLEET      deployment name, the key prefix amod/<name>/ (default)
 #   AMOD_DATA       host directory of the real data, mounted at /data
-#                   (./data; only scenarios with data files need it)
+#                   (./data; a relative path is taken from this file's
+#                   directory; only scenarios with data files need it)
 # See deploy/README.md. tests/tests/deploy.rs runs these very commands as
 # local processes around an in-process router, so keep the commands in the
 # list form.
@@ -39,8 +42,9 @@ services:
     command: ["-c", "/etc/zenoh/router.json5"]
     volumes:
       - ./zenoh:/etc/zenoh:ro
+    # On the host's loopback only: the router takes any client, unauthenticated.
     ports:
-      - "7447:7447"
+      - "127.0.0.1:7447:7447"
 
   collect:
     <<: *amod
@@ -80,7 +84,7 @@ services:
   fleet:
     <<: *amod
     # Waits up to --startup-timeout for the six nodes' liveliness tokens.
-    command: ["amod-sim", "run", "--scenario", "${AMOD_SCENARIO:-scenarios/builtin.toml}", "--policy", "upper+lower", "--seed", "${AMOD_SEED:-1}", "--fleet", "${AMOD_FLEET:-default}", "--startup-timeout", "120", "--json", "--config", "/etc/amod/client.json5"]
+    command: ["amod-sim", "run", "--scenario", "${AMOD_SCENARIO:-scenarios/builtin.toml}", "--policy", "upper+lower", "--seed", "${AMOD_SEED:-1}", "--fleet", "${AMOD_FLEET:-default}", "--startup-timeout", "120", "--answer-timeout", "60", "--json", "--config", "/etc/amod/client.json5"]
     depends_on:
       router:
         condition: service_started

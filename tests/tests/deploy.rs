@@ -135,7 +135,10 @@ fn services(vars: &HashMap<&str, String>) -> BTreeMap<String, Service> {
 /// mounts relative to `deploy/`, named volumes in `scratch`.
 fn host_path(service: &Service, arg: &str, scratch: &Path) -> String {
     for (host, container) in &service.volumes {
-        if let Some(rest) = arg.strip_prefix(container.as_str()) {
+        if let Some(rest) = arg
+            .strip_prefix(container.as_str())
+            .filter(|rest| rest.is_empty() || rest.starts_with('/'))
+        {
             let base = if host.starts_with('.') || host.starts_with('/') {
                 workspace_file("deploy").join(host)
             } else {
@@ -188,6 +191,33 @@ fn short_scenario(path: &Path) -> Scenario {
     }
 }
 
+/// Removes the scratch folder when the test ends, whatever happens.
+struct Scratch(PathBuf);
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// Where `docker compose` is installed: whether it accepts the file.
+fn docker_compose_accepts() -> Option<bool> {
+    let version = Command::new("docker")
+        .args(["compose", "version"])
+        .output()
+        .ok()?;
+    if !version.status.success() {
+        return None;
+    }
+    let config = Command::new("docker")
+        .args(["compose", "-f"])
+        .arg(workspace_file("deploy/compose.yaml"))
+        .args(["config", "--quiet"])
+        .status()
+        .ok()?;
+    Some(config.success())
+}
+
 /// Stops the processes when the test ends, whatever happens.
 struct Processes(Vec<(String, Child)>);
 
@@ -225,10 +255,24 @@ fn zenoh_version_in_lockfile() -> String {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_compose_services_run_as_processes_give_the_embedded_metrics() {
+    match docker_compose_accepts() {
+        Some(accepted) => assert!(
+            accepted,
+            "docker compose config refuses deploy/compose.yaml"
+        ),
+        None => {
+            use std::io::Write;
+            let _ = writeln!(
+                std::io::stderr().lock(),
+                "SKIPPED part of the_compose_services_run_as_processes_give_the_embedded_metrics: no `docker compose` here, so `docker compose config` was not run"
+            );
+        }
+    }
     let scratch = std::env::temp_dir().join(format!("amod-deploy-{}", std::process::id()));
     if let Err(e) = std::fs::create_dir_all(&scratch) {
         panic!("{}: {e}", scratch.display());
     }
+    let _cleanup = Scratch(scratch.clone());
     let scenario_path = scratch.join("short.toml");
     let scenario = short_scenario(&scenario_path);
     let fleet = format!("deploy-{}", std::process::id());
@@ -321,19 +365,19 @@ async fn the_compose_services_run_as_processes_give_the_embedded_metrics() {
     let Some((program, args)) = collect.command.split_first() else {
         return fail("collect has no command");
     };
-    let collected = Command::new(binary(program))
+    let mut collect_command = Command::new(binary(program));
+    collect_command
         .args(args.iter().map(|a| host_path(collect, a, &scratch)))
         .current_dir(workspace_root())
-        .env("RUST_LOG", "warn")
-        .output();
-    match collected {
-        Ok(o) if o.status.success() => {}
-        Ok(o) => panic!(
+        .env("RUST_LOG", "warn");
+    match tokio::task::spawn_blocking(move || collect_command.output()).await {
+        Ok(Ok(o)) if o.status.success() => {}
+        Ok(Ok(o)) => panic!(
             "collect failed ({}): {}",
             o.status,
             String::from_utf8_lossy(&o.stderr)
         ),
-        Err(e) => panic!("cannot run collect: {e}"),
+        other => panic!("cannot run collect: {other:?}"),
     }
     let mut nodes = Processes(Vec::new());
     for name in std::iter::once(&"deepc".to_owned()).chain(region_nodes.iter().copied()) {
@@ -342,11 +386,14 @@ async fn the_compose_services_run_as_processes_give_the_embedded_metrics() {
             Err(e) => panic!("cannot start {name}: {e}"),
         }
     }
-    let output = command_of("fleet").stderr(Stdio::inherit()).output();
+    let mut fleet_command = command_of("fleet");
+    fleet_command.stderr(Stdio::inherit());
+    // Off the runtime's workers: this process hosts the router.
+    let output = tokio::task::spawn_blocking(move || fleet_command.output()).await;
     let output = match output {
-        Ok(o) if o.status.success() => o,
-        Ok(o) => panic!("fleet failed: {}", o.status),
-        Err(e) => panic!("cannot run the fleet: {e}"),
+        Ok(Ok(o)) if o.status.success() => o,
+        Ok(Ok(o)) => panic!("fleet failed: {}", o.status),
+        other => panic!("cannot run the fleet: {other:?}"),
     };
     let deployed: serde_json::Value = match serde_json::from_slice(&output.stdout) {
         Ok(v) => v,
@@ -366,7 +413,7 @@ async fn the_compose_services_run_as_processes_give_the_embedded_metrics() {
                     break;
                 }
                 Ok(None) if Instant::now() < deadline => {
-                    std::thread::sleep(Duration::from_millis(50));
+                    tokio::time::sleep(Duration::from_millis(50)).await;
                 }
                 other => panic!("{name} did not stop on SIGTERM: {other:?}"),
             }
@@ -375,16 +422,32 @@ async fn the_compose_services_run_as_processes_give_the_embedded_metrics() {
     drop(nodes);
     let _ = router_session.close().await;
 
-    // The same run embedded, on data collected the way `collect` does.
+    // The same run with every node embedded, on data collected here the
+    // way `amod-sim run` collects its own (the scenario framed for
+    // collection, the collection seed), not on the file `collect` wrote.
     let city = match City::load(&scenario, None) {
         Ok(c) => Arc::new(c),
         Err(e) => panic!("{e}"),
     };
-    let data =
-        match amod_deepc::data::CollectedData::read(&scratch.join("amod-state/collected.json")) {
-            Ok(d) => d,
-            Err(e) => panic!("{e}"),
-        };
+    let mut framed = scenario.clone();
+    sim_driver::collect::frame(&mut framed, scenario.upper.t_d);
+    let collection_city = match City::load(&framed, None) {
+        Ok(c) => Arc::new(c),
+        Err(e) => panic!("{e}"),
+    };
+    let (_collect_trigger, collect_shutdown) = Shutdown::new();
+    let data = match sim_driver::collect::collect(
+        collection_city,
+        sim_driver::collect::COLLECTION_SEED,
+        scenario.upper.t_d,
+        collect_shutdown,
+        &mut |_, _| {},
+    )
+    .await
+    {
+        Ok(d) => d,
+        Err(e) => panic!("{e}"),
+    };
     let deepc = match sim_driver::collect::deepc_settings(&city, &data, scenario.upper.alpha) {
         Ok(d) => d,
         Err(e) => panic!("{e}"),
@@ -404,7 +467,6 @@ async fn the_compose_services_run_as_processes_give_the_embedded_metrics() {
         Ok((report, _)) => report,
         Err(e) => panic!("the embedded run: {e}"),
     };
-    let _ = std::fs::remove_dir_all(&scratch);
 
     let embedded = deterministic(serde_json::to_value(&embedded).unwrap_or_default());
     let deployed = deterministic(deployed);

@@ -270,7 +270,7 @@ impl State {
         if tick.upper_due
             && self.config.plans(tick)
             && !self.plans.contains_key(&(tick.upper_step + 1))
-            && (tick.lockstep || self.reported <= seq)
+            && (tick.lockstep || self.reported == seq)
         {
             return None;
         }
@@ -611,7 +611,8 @@ pub async fn run(
                     Err(reason) => state.rejections.count(format!("plan: {reason}")),
                     Ok(()) if retired => {}
                     // A plan for a step already in force is too late; the first plan of a step wins.
-                    Ok(()) if state.plan.as_ref().is_some_and(|p| plan.step <= p.step) || state.plans.contains_key(&plan.step) => state.stats.stale += 1,
+                    // So is a plan for a step already over (live mode, after a missed plan).
+                    Ok(()) if state.plan.as_ref().is_some_and(|p| plan.step <= p.step) || plan.step < state.step_in_progress || state.plans.contains_key(&plan.step) => state.stats.stale += 1,
                     Ok(()) => { state.plans.insert(plan.step, plan); }
                 }
             }

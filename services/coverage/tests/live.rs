@@ -108,7 +108,14 @@ async fn a_missing_plan_does_not_stall_the_region_node_in_live_mode() {
         config,
         shutdown,
     ));
-    tokio::time::sleep(Duration::from_millis(500)).await;
+    // Up once its liveliness token is (declared after its subscriptions).
+    let token = keys.alive(amod_proto::keys::Role::Coverage, &REGION.to_string());
+    for _ in 0..100 {
+        match amod_bus::alive_now(&session, &token).await {
+            Ok(tokens) if !tokens.is_empty() => break,
+            _ => tokio::time::sleep(Duration::from_millis(50)).await,
+        }
+    }
 
     // Three idle vehicles standing in region 0, at different nodes.
     let members = &city.partition.members()[REGION as usize];
@@ -177,7 +184,7 @@ async fn a_missing_plan_does_not_stall_the_region_node_in_live_mode() {
     if let Err(e) = amod_bus::put(&session, &keys.plan(), &plan(2, city.partition.count())).await {
         panic!("{e}");
     }
-    tokio::time::sleep(Duration::from_millis(300)).await;
+    tokio::time::sleep(Duration::from_secs(1)).await;
     publish(4, 0).await;
     let fourth = next_batch(&mut batches).await;
     assert_eq!(fourth.tick_seq, 4);
