@@ -66,6 +66,7 @@ pub async fn collect(
         settings.policy,
         &settings.fleet,
         None,
+        None,
         &nodes_stop,
     );
     let (mut sim, mut config, _) = runs::prepare(&city, &settings);

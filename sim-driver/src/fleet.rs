@@ -20,7 +20,7 @@
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
-use amod_bus::{BusError, Publisher, Rejections, Session, Shutdown, Subscription};
+use amod_bus::{BusError, Publisher, Rejections, Session, Shutdown, Subscription, WallClock};
 use amod_proto::keys::Role;
 use amod_proto::v1::{self, TargetBatch};
 use amod_proto::{KeyError, Keys};
@@ -38,7 +38,28 @@ pub enum ClockMode {
     Live {
         /// Simulated seconds per wall-clock second.
         speed: f64,
+        /// Publish the clock (and the forecast). Without, the fleet behaves
+        /// like a real fleet: the nodes act on their own wall clocks
+        /// ([`amod_bus::WallClock`] of the same speed), the fleet starts at
+        /// an upper-step boundary of that clock and numbers its snapshots and
+        /// request events with its tick numbers.
+        publish_clock: bool,
     },
+}
+
+impl ClockMode {
+    /// The nodes' own clock when the fleet publishes none (live mode
+    /// without a clock): the scenario's T_l and T_u at the fleet's speed,
+    /// carrying `seed`.
+    pub fn wall_clock(&self, scenario: &amod_city::Scenario, seed: u64) -> Option<WallClock> {
+        match *self {
+            ClockMode::Live {
+                speed,
+                publish_clock: false,
+            } => WallClock::new(scenario.lower.step_s, scenario.upper.step_s, speed, seed).ok(),
+            _ => None,
+        }
+    }
 }
 
 /// What the fleet node needs besides the simulator.
@@ -417,7 +438,14 @@ impl Bus {
         })
     }
 
-    async fn publish_tick(&self, sim: &mut Simulator, tick: &v1::Tick) -> Result<(), BusError> {
+    /// Publishes the snapshots and request events of `tick` and, with
+    /// `with_clock`, the forecast (at an upper step) and the tick itself.
+    async fn publish_tick(
+        &self,
+        sim: &mut Simulator,
+        tick: &v1::Tick,
+        with_clock: bool,
+    ) -> Result<(), BusError> {
         for (snapshot, publisher) in snapshots(sim, tick.seq).iter().zip(&self.regions) {
             publisher.put(snapshot).await?;
         }
@@ -443,6 +471,10 @@ impl Bus {
                 .collect(),
         };
         self.requests.put(&events).await?;
+        if !with_clock {
+            // A real fleet publishes neither.
+            return Ok(());
+        }
         if tick.upper_due {
             // The forecast (the fleet knows its own request stream), before
             // the tick, so the planner holds it when reports arrive.
@@ -573,6 +605,34 @@ pub async fn run(
     let mut stats = FleetStats::default();
     let mut warmup_done = false;
     let mut last_applied: BTreeMap<u32, u64> = BTreeMap::new();
+    // Without a clock of its own on the wire, the fleet numbers its ticks
+    // like the nodes' wall clocks: it starts at an upper-step boundary of
+    // theirs, and its tick seq is that clock's.
+    let wall_clock = config.mode.wall_clock(scenario, config.seed);
+    let publish_clock = wall_clock.is_none();
+    let seq_base = match &wall_clock {
+        Some(clock) => {
+            let per_upper = clock.ticks_per_upper();
+            let now = clock.seq_at(amod_bus::unix_now_s());
+            let start = (now / per_upper + 1) * per_upper;
+            let wait = clock.due_unix_s(start) - amod_bus::unix_now_s();
+            if wait > 0.0 {
+                tokio::select! {
+                    _ = tokio::time::sleep(Duration::from_secs_f64(wait)) => {}
+                    _ = shutdown.wait() => return Err(FleetError::Interrupted { sim_time_s: sim.time_s() }),
+                }
+            }
+            start - 1
+        }
+        None => 0,
+    };
+    // The wall clock's number of the first upper step (its start is a
+    // multiple of T_u / T_l).
+    let upper_base = if publish_clock {
+        0
+    } else {
+        (seq_base + 1) / ticks_per_upper
+    };
     let wall_start = Instant::now();
     let sim_start = sim.time_s();
     let mut seq = 0u64;
@@ -598,23 +658,27 @@ pub async fn run(
         let k = seq - 1;
         let upper_due = k > 0 && k.is_multiple_of(ticks_per_upper);
         let tick = v1::Tick {
-            seq,
+            seq: seq_base + seq,
             sim_time_ms: millis(sim.time_s()),
             lower_due: true,
             upper_due,
-            upper_step: if upper_due { k / ticks_per_upper } else { 0 },
+            upper_step: if upper_due {
+                k / ticks_per_upper + upper_base
+            } else {
+                0
+            },
             run_seed: config.seed,
             lockstep: matches!(config.mode, ClockMode::Lockstep { .. }),
             warmup,
         };
         let bus_start = Instant::now();
-        bus.publish_tick(sim, &tick).await?;
+        bus.publish_tick(sim, &tick, publish_clock).await?;
         let applied = controlled || warmup;
         if applied && bus.first_controlled == u64::MAX {
-            bus.first_controlled = seq;
+            bus.first_controlled = tick.seq;
         }
         if controlled && bus.first_window == u64::MAX {
-            bus.first_window = seq;
+            bus.first_window = tick.seq;
         }
         match config.mode {
             // Lockstep waits for every tick's answers, also before control
@@ -694,7 +758,7 @@ pub async fn run(
         sim.advance_to(next);
         stats.simulate += sim_start_wall.elapsed();
         progress(sim.time_s(), config.end_s);
-        if let ClockMode::Live { speed } = config.mode {
+        if let ClockMode::Live { speed, .. } = config.mode {
             let due = wall_start + Duration::from_secs_f64((sim.time_s() - sim_start) / speed);
             tokio::select! {
                 _ = tokio::time::sleep_until(due.into()) => {}

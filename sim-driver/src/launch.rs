@@ -11,7 +11,7 @@
 
 use std::sync::Arc;
 
-use amod_bus::{Session, Shutdown};
+use amod_bus::{Session, Shutdown, WallClock};
 use amod_city::City;
 use amod_coverage::{NodeConfig, NodeError, NodeStats};
 use amod_deepc::{DeepcSettings, PlannerConfig, PlannerError, PlannerMode, PlannerOutput};
@@ -97,6 +97,7 @@ pub fn region_node_config(
         expect_plan,
         radius_s: city.scenario.lower.radius_s,
         warmup_only: false,
+        wall_clock: None,
     })
 }
 
@@ -122,6 +123,7 @@ pub fn spawn_warmup(
                 expect_plan: true,
                 radius_s: city.scenario.lower.radius_s,
                 warmup_only: true,
+                wall_clock: None,
             };
             embedded.region_nodes.push(tokio::spawn(amod_coverage::run(
                 session.clone(),
@@ -139,6 +141,7 @@ pub fn spawn_warmup(
             step_s: city.scenario.upper.step_s,
             mode: PlannerMode::Random,
             warmup_only: true,
+            wall_clock: None,
         };
         embedded.warmup_planner = Some(tokio::spawn(amod_deepc::run(
             session.clone(),
@@ -150,18 +153,22 @@ pub fn spawn_warmup(
 }
 
 /// Spawns the nodes `policy` needs on `session`; `deepc` is the DeePC
-/// model for the policies that plan with it (`upper`, `upper+lower`).
+/// model for the policies that plan with it (`upper`, `upper+lower`). With
+/// `wall_clock` the nodes act on their own timers (a fleet that publishes no
+/// clock, and so no forecast either: DeePC then forecasts from its past).
 pub fn spawn(
     session: &Session,
     city: &Arc<City>,
     policy: Policy,
     fleet: &str,
     deepc: Option<DeepcSettings>,
+    wall_clock: Option<WallClock>,
     shutdown: &Shutdown,
 ) -> Embedded {
     let mut embedded = Embedded::default();
     for region in 0..city.partition.count() as u32 {
-        if let Some(config) = region_node_config(city, policy, fleet, region) {
+        if let Some(mut config) = region_node_config(city, policy, fleet, region) {
+            config.wall_clock = wall_clock.clone();
             embedded.region_nodes.push(tokio::spawn(amod_coverage::run(
                 session.clone(),
                 city.clone(),
@@ -176,13 +183,19 @@ pub fn spawn(
             city.clone(),
             LpConfig {
                 fleet: fleet.to_owned(),
+                wall_clock: wall_clock.clone(),
             },
             shutdown.clone(),
         )));
     }
     let mode = match (policy, deepc) {
         (Policy::Random, _) => Some(PlannerMode::Random),
-        (Policy::Upper | Policy::UpperLower, Some(settings)) => Some(PlannerMode::Deepc(settings)),
+        (Policy::Upper | Policy::UpperLower, Some(mut settings)) => {
+            if wall_clock.is_some() {
+                settings.forecast = amod_deepc::ForecastSource::History;
+            }
+            Some(PlannerMode::Deepc(settings))
+        }
         _ => None,
     };
     if let Some(mode) = mode {
@@ -193,6 +206,7 @@ pub fn spawn(
             step_s: city.scenario.upper.step_s,
             mode,
             warmup_only: false,
+            wall_clock,
         };
         embedded.planner = Some(tokio::spawn(amod_deepc::run(
             session.clone(),
@@ -232,6 +246,7 @@ pub fn spawn_for_run(
             settings.policy,
             &settings.fleet,
             deepc,
+            settings.mode.wall_clock(&city.scenario, settings.seed),
             shutdown,
         )
     } else {

@@ -401,6 +401,13 @@ struct RunArgs {
     /// In live mode, simulated seconds per wall-clock second.
     #[arg(long, default_value_t = 1.0, requires = "live", value_name = "X")]
     speed: f64,
+    /// In live mode, behave like a real fleet: publish no clock (and no
+    /// forecast); the nodes act on their own wall clocks (`--own-clock
+    /// --clock-speed X --clock-seed SEED`, X the --speed), which number the
+    /// ticks from the Unix epoch. The run starts at the next upper-step
+    /// boundary of that clock. Needs `--warmup idle`.
+    #[arg(long, requires = "live")]
+    no_clock: bool,
     /// Lockstep: longest wait for one tick's answers, seconds.
     #[arg(long, default_value_t = 10.0, value_name = "SECONDS")]
     answer_timeout: f64,
@@ -583,13 +590,21 @@ async fn run(args: &RunArgs) -> anyhow::Result<()> {
     if args.vehicles == Some(0) {
         anyhow::bail!("--vehicles must be at least 1");
     }
+    if args.no_clock && args.warmup == Warmup::Collection {
+        anyhow::bail!(
+            "--no-clock needs --warmup idle: nodes on their own clocks cannot be told that a warm-up is in progress"
+        );
+    }
     let city = Arc::new(args.scenario.load()?);
     let settings = RunSettings {
         policy: args.policy,
         seed: args.seed.unwrap_or(city.scenario.seeds[0]),
         vehicles: args.vehicles.unwrap_or(city.scenario.fleet.vehicles),
         mode: if args.live {
-            ClockMode::Live { speed: args.speed }
+            ClockMode::Live {
+                speed: args.speed,
+                publish_clock: !args.no_clock,
+            }
         } else {
             ClockMode::Lockstep {
                 answer_timeout: Duration::from_secs_f64(args.answer_timeout),

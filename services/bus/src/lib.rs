@@ -12,6 +12,9 @@ use tokio::sync::{mpsc, watch};
 
 pub use zenoh::Session;
 
+mod clock;
+pub use clock::{Clock, ClockArgs, ClockError, WallClock, unix_now_s};
+
 /// A failure of the bus.
 #[derive(Debug, thiserror::Error)]
 pub enum BusError {

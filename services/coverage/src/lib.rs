@@ -22,7 +22,9 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use amod_bus::{BusError, Publisher, Rejections, Session, Shutdown, Subscription};
+use amod_bus::{
+    BusError, Clock, Publisher, Rejections, Session, Shutdown, Subscription, WallClock,
+};
 use amod_city::City;
 use amod_city::regions::nearest_by_time;
 use amod_coverage_core::{Coverage, Generator};
@@ -49,6 +51,9 @@ pub struct NodeConfig {
     /// Serve only the warm-up (as the data-collection policy), then fall
     /// silent: for policies that have no region nodes of their own.
     pub warmup_only: bool,
+    /// Act on these own wall-clock timers instead of the fleet's `clock`
+    /// topic (a fleet that publishes no clock, DESIGN.md §2).
+    pub wall_clock: Option<WallClock>,
 }
 
 impl NodeConfig {
@@ -519,8 +524,13 @@ pub async fn run(
     }
     let keys = Keys::new(&config.fleet)?;
     let rejections = Rejections::default();
-    let mut clock: Subscription<Tick> =
-        Subscription::new(&session, &keys.clock(), rejections.clone()).await?;
+    let mut clock = Clock::new(
+        &session,
+        &keys.clock(),
+        config.wall_clock.clone(),
+        rejections.clone(),
+    )
+    .await?;
     let mut vehicles: Subscription<RegionVehicles> = Subscription::new(
         &session,
         &keys.region_vehicles(config.region),

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
 
-use amod_bus::{Shutdown, ZenohArgs};
+use amod_bus::{ClockArgs, Shutdown, ZenohArgs};
 use amod_city::{City, Scenario};
 use amod_coverage::NodeConfig;
 use anyhow::Context;
@@ -46,6 +46,8 @@ struct Args {
     #[arg(long, value_name = "SECONDS")]
     radius: Option<f64>,
     #[command(flatten)]
+    clock: ClockArgs,
+    #[command(flatten)]
     zenoh: ZenohArgs,
 }
 
@@ -57,6 +59,9 @@ async fn run(args: Args) -> anyhow::Result<()> {
     if !(radius_s.is_finite() && radius_s > 0.0) {
         anyhow::bail!("--radius must be a positive number of seconds (got {radius_s})");
     }
+    let wall_clock = args
+        .clock
+        .wall_clock(scenario.lower.step_s, scenario.upper.step_s)?;
     let config = NodeConfig {
         fleet: args.fleet,
         region: args.region,
@@ -64,6 +69,7 @@ async fn run(args: Args) -> anyhow::Result<()> {
         expect_plan: args.expect_plan,
         radius_s,
         warmup_only: args.warmup_only,
+        wall_clock,
     };
     let session = args.zenoh.open().await?;
     let (trigger, shutdown) = Shutdown::new();

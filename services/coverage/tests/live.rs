@@ -101,6 +101,7 @@ async fn a_missing_plan_does_not_stall_the_region_node_in_live_mode() {
         expect_plan: true,
         radius_s: 300.0,
         warmup_only: false,
+        wall_clock: None,
     };
     let node = tokio::spawn(amod_coverage::run(
         session.clone(),

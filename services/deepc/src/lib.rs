@@ -29,10 +29,10 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use amod_bus::{BusError, Publisher, Rejections, Session, Shutdown, Subscription};
+use amod_bus::{BusError, Publisher, Rejections, Session, Shutdown, Subscription, WallClock};
 use amod_deepc_core::{Model, Online, Sample};
 use amod_proto::keys::Role;
-use amod_proto::v1::{self, DemandForecast, RegionReport, Tick, TransferPlan};
+use amod_proto::v1::{self, DemandForecast, RegionReport, TransferPlan};
 use amod_proto::{KeyError, Keys};
 use rand::Rng;
 use rand_distr::{Distribution, Exp1};
@@ -58,6 +58,9 @@ pub struct PlannerConfig {
     pub mode: PlannerMode,
     /// Plan only during a run's warm-up, then fall silent.
     pub warmup_only: bool,
+    /// Act on these own wall-clock timers instead of the fleet's `clock`
+    /// topic (a fleet that publishes no clock, DESIGN.md §2).
+    pub wall_clock: Option<WallClock>,
 }
 
 /// How the node makes its plans.
@@ -330,8 +333,13 @@ pub async fn run(
     let rejections = Rejections::default();
     let mut reports: Subscription<RegionReport> =
         Subscription::new(&session, &keys.all_region_reports(), rejections.clone()).await?;
-    let mut clock: Subscription<Tick> =
-        Subscription::new(&session, &keys.clock(), rejections.clone()).await?;
+    let mut clock = amod_bus::Clock::new(
+        &session,
+        &keys.clock(),
+        config.wall_clock.clone(),
+        rejections.clone(),
+    )
+    .await?;
     let mut forecasts: Subscription<DemandForecast> =
         Subscription::new(&session, &keys.forecast(), rejections.clone()).await?;
     let plans = Publisher::new(&session, keys.plan()).await?;

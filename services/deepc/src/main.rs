@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use amod_bus::{Shutdown, ZenohArgs};
+use amod_bus::{ClockArgs, Shutdown, ZenohArgs};
 use amod_city::{City, Scenario};
 use amod_deepc::data::CollectedData;
 use amod_deepc::{DeepcSettings, PlannerConfig, PlannerMode};
@@ -48,6 +48,8 @@ struct Args {
     #[arg(long, default_value = "default", value_name = "NAME")]
     fleet: String,
     #[command(flatten)]
+    clock: ClockArgs,
+    #[command(flatten)]
     zenoh: ZenohArgs,
 }
 
@@ -69,9 +71,16 @@ async fn run(args: Args) -> anyhow::Result<()> {
             .with_context(|| format!("cannot build the DeePC model from {}", path.display()))?;
         if args.history_forecast {
             settings.forecast = amod_deepc::ForecastSource::History;
+        } else if args.clock.own_clock {
+            tracing::warn!(
+                "--own-clock without --history-forecast: a fleet without a clock publishes no forecast, so the node waits for one from another publisher on the forecast topic"
+            );
         }
         PlannerMode::Deepc(settings)
     };
+    let wall_clock = args
+        .clock
+        .wall_clock(scenario.lower.step_s, scenario.upper.step_s)?;
     let config = PlannerConfig {
         fleet: args.fleet,
         regions: city.partition.count(),
@@ -79,6 +88,7 @@ async fn run(args: Args) -> anyhow::Result<()> {
         step_s: u.step_s,
         mode,
         warmup_only: args.warmup_only,
+        wall_clock,
     };
     let session = args.zenoh.open().await?;
     let (trigger, shutdown) = Shutdown::new();

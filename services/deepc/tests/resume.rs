@@ -120,6 +120,7 @@ async fn plan_after_resume(warmup: bool) -> (TransferPlan, Window, u64) {
             forecast: amod_deepc::ForecastSource::Published,
         }),
         warmup_only: false,
+        wall_clock: None,
     };
     let node = tokio::spawn(amod_deepc::run(session.clone(), config, shutdown));
     // Wait for the node's token.

@@ -28,6 +28,9 @@ use amod_proto::{KeyError, Keys};
 pub struct LpConfig {
     /// Deployment name (`amod/<fleet>/…`).
     pub fleet: String,
+    /// Act on these own wall-clock timers instead of the fleet's `clock`
+    /// topic (a fleet that publishes no clock, DESIGN.md §2).
+    pub wall_clock: Option<amod_bus::WallClock>,
 }
 
 /// Why the node stopped.
@@ -226,8 +229,13 @@ pub async fn run(
 ) -> Result<LpStats, LpError> {
     let keys = Keys::new(&config.fleet)?;
     let rejections = Rejections::default();
-    let mut clock: Subscription<Tick> =
-        Subscription::new(&session, &keys.clock(), rejections.clone()).await?;
+    let mut clock = amod_bus::Clock::new(
+        &session,
+        &keys.clock(),
+        config.wall_clock.clone(),
+        rejections.clone(),
+    )
+    .await?;
     let mut vehicles: Subscription<RegionVehicles> =
         Subscription::new(&session, &keys.all_region_vehicles(), rejections.clone()).await?;
     let mut requests: Subscription<RequestEvents> =

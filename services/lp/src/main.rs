@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
 
-use amod_bus::{Shutdown, ZenohArgs};
+use amod_bus::{ClockArgs, Shutdown, ZenohArgs};
 use amod_city::{City, Scenario};
 use amod_lp::LpConfig;
 use anyhow::Context;
@@ -28,6 +28,8 @@ struct Args {
     #[arg(long, default_value = "default", value_name = "NAME")]
     fleet: String,
     #[command(flatten)]
+    clock: ClockArgs,
+    #[command(flatten)]
     zenoh: ZenohArgs,
 }
 
@@ -35,10 +37,16 @@ async fn run(args: Args) -> anyhow::Result<()> {
     let scenario = Scenario::read(&args.scenario)?;
     let city = City::load(&scenario, args.data_dir.as_deref())
         .with_context(|| format!("cannot load the city of {}", args.scenario.display()))?;
+    let wall_clock = args
+        .clock
+        .wall_clock(scenario.lower.step_s, scenario.upper.step_s)?;
     let session = args.zenoh.open().await?;
     let (trigger, shutdown) = Shutdown::new();
     amod_bus::trigger_on_signals(trigger);
-    let config = LpConfig { fleet: args.fleet };
+    let config = LpConfig {
+        fleet: args.fleet,
+        wall_clock,
+    };
     let result = amod_lp::run(session.clone(), Arc::new(city), config, shutdown).await;
     let _ = session.close().await;
     let stats = result?;
