@@ -253,6 +253,10 @@ pub struct PlannerOutput {
     pub log: Vec<PlanRecord>,
     /// Refused messages by reason.
     pub rejected: BTreeMap<String, u64>,
+    /// Live mode: upper steps given up because a region report never came
+    /// while a later step was complete. Each empties the DeePC past, which
+    /// must be contiguous: DeePC plans again after `T_ini` new steps.
+    pub steps_lost: u64,
 }
 
 /// Random ratios for region `i`: stay with probability `1 − s`,
@@ -356,12 +360,17 @@ pub async fn run(
         plans: 0,
         log: Vec::new(),
         rejected: BTreeMap::new(),
+        steps_lost: 0,
     };
+    // The fleet waits for every answer (lockstep), or not (live): only in
+    // live mode can a report or a forecast be lost for good.
+    let mut live = false;
     loop {
         tokio::select! {
             tick = clock.recv() => match tick {
                 Some(t) => {
                     seed = t.message.run_seed;
+                    live = !t.message.lockstep;
                     if t.message.upper_due {
                         warmup_at.insert(t.message.upper_step, t.message.warmup);
                     }
@@ -395,8 +404,24 @@ pub async fn run(
             _ = shutdown.wait() => break,
         }
         while let Some((&step, reports_k)) = by_step.iter().next() {
+            // Live mode acts with what it has: once a later step is
+            // complete, what this one still lacks will not come.
+            let overtaken = live && by_step.range(step + 1..).any(|(_, later)| later.len() >= r);
             if reports_k.len() < r {
-                break;
+                if !overtaken {
+                    break;
+                }
+                tracing::warn!(
+                    step,
+                    "a region report of this step never came: the DeePC past starts again"
+                );
+                by_step.remove(&step);
+                window.past.clear();
+                window.next_u = None;
+                window.last_step = step;
+                warmup_at.retain(|&s, _| s > step);
+                output.steps_lost += 1;
+                continue;
             }
             // The tick is needed to know who plans; in live mode a lost
             // tick is inferred from the next one seen.
@@ -415,7 +440,8 @@ pub async fn run(
             };
             // DeePC needs the forecast of the next steps.
             let published = deepc.is_some_and(|d| d.forecast == ForecastSource::Published);
-            if published && !forecast_for.contains_key(&(step + 1)) {
+            // (Live: a lost forecast gives a failed plan, everybody stays.)
+            if published && !forecast_for.contains_key(&(step + 1)) && !overtaken {
                 break;
             }
             let reports_k = by_step.remove(&step).unwrap_or_default();
