@@ -169,6 +169,9 @@ pub enum FleetError {
         /// The wait.
         timeout: Duration,
     },
+    /// Live mode without a published clock cannot be had.
+    #[error("live mode without a clock: {0}")]
+    NoClock(String),
     /// The upper-layer node never declared its liveliness token.
     #[error(
         "the upper-layer node is not running: no liveliness token on {pattern} after {timeout:?}"
@@ -211,6 +214,9 @@ pub struct FleetStats {
     pub warmup: Duration,
     /// Whole run.
     pub wall: Duration,
+    /// The wire number of the run's upper step 0 (0 with a published clock;
+    /// without, steps are numbered from the Unix epoch).
+    pub upper_step_offset: u64,
 }
 
 /// A progress callback: simulated time and the end.
@@ -608,7 +614,28 @@ pub async fn run(
     // Without a clock of its own on the wire, the fleet numbers its ticks
     // like the nodes' wall clocks: it starts at an upper-step boundary of
     // theirs, and its tick seq is that clock's.
-    let wall_clock = config.mode.wall_clock(scenario, config.seed);
+    let wall_clock = match config.mode {
+        ClockMode::Live {
+            speed,
+            publish_clock: false,
+        } => {
+            if config.collection_warmup {
+                return Err(FleetError::NoClock(
+                    "nodes on their own clocks cannot be told that a warm-up is in progress: use an idle warm-up".into(),
+                ));
+            }
+            Some(
+                WallClock::new(
+                    scenario.lower.step_s,
+                    scenario.upper.step_s,
+                    speed,
+                    config.seed,
+                )
+                .map_err(|e| FleetError::NoClock(e.to_string()))?,
+            )
+        }
+        _ => None,
+    };
     let publish_clock = wall_clock.is_none();
     let seq_base = match &wall_clock {
         Some(clock) => {
@@ -633,6 +660,7 @@ pub async fn run(
     } else {
         (seq_base + 1) / ticks_per_upper
     };
+    stats.upper_step_offset = upper_base;
     let wall_start = Instant::now();
     let sim_start = sim.time_s();
     let mut seq = 0u64;
@@ -759,7 +787,16 @@ pub async fn run(
         stats.simulate += sim_start_wall.elapsed();
         progress(sim.time_s(), config.end_s);
         if let ClockMode::Live { speed, .. } = config.mode {
-            let due = wall_start + Duration::from_secs_f64((sim.time_s() - sim_start) / speed);
+            // Without a published clock, the next tick is due when the
+            // nodes' wall clocks say so (the system clock, not this
+            // process's monotonic one, so that the two never drift apart).
+            let due = match &wall_clock {
+                Some(clock) => {
+                    let wait = clock.due_unix_s(seq_base + seq + 1) - amod_bus::unix_now_s();
+                    Instant::now() + Duration::from_secs_f64(wait.max(0.0))
+                }
+                None => wall_start + Duration::from_secs_f64((sim.time_s() - sim_start) / speed),
+            };
             tokio::select! {
                 _ = tokio::time::sleep_until(due.into()) => {}
                 _ = shutdown.wait() => return Err(FleetError::Interrupted { sim_time_s: sim.time_s() }),

@@ -305,7 +305,7 @@ pub async fn run_with_nodes(
     let planner = embedded.join().await;
     let (mut report, sim) = result?;
     if let Some(planner) = planner? {
-        report.sum_u = Some(runs::sum_u(city, &planner.log));
+        report.sum_u = Some(runs::sum_u(city, &planner.log, report.upper_step_offset));
     }
     Ok((report, sim))
 }

@@ -150,6 +150,10 @@ pub struct RunReport {
     /// `Σ_k u*_k` over the window's upper steps (R × R), when an embedded
     /// upper-layer node planned.
     pub sum_u: Option<Vec<Vec<f64>>>,
+    /// The wire number of the run's upper step 0: 0, except without a
+    /// published clock, where steps are numbered from the Unix epoch.
+    #[serde(skip)]
+    pub upper_step_offset: u64,
     /// Offered load of the window's requests.
     pub offered_load: f64,
     /// Invalid messages dropped.
@@ -270,6 +274,7 @@ pub fn report(
         relocations: sim.metrics().relocations.clone(),
         offered_load,
         sum_u: None,
+        upper_step_offset: stats.upper_step_offset,
         rejected_messages: stats.rejected.values().sum(),
         rejected_by_reason: stats.rejected.clone(),
         stale_messages: stats.stale_messages,
@@ -329,14 +334,18 @@ pub fn write_series(dir: &Path, sim: &Simulator) -> std::io::Result<()> {
     std::fs::write(dir.join("states.csv"), states)
 }
 
-/// `Σ_k u*_k` over the upper steps inside the evaluation window.
-pub fn sum_u(city: &City, log: &[amod_deepc::PlanRecord]) -> Vec<Vec<f64>> {
+/// `Σ_k u*_k` over the upper steps inside the evaluation window; the log's
+/// steps are wire numbers, `offset` that of the run's step 0.
+pub fn sum_u(city: &City, log: &[amod_deepc::PlanRecord], offset: u64) -> Vec<Vec<f64>> {
     let r = city.partition.count();
     let step_s = city.scenario.upper.step_s;
     let (w0, w1) = city.scenario.window();
     let mut sum = vec![vec![0.0; r]; r];
     for record in log {
-        let start = (record.step - 1) as f64 * step_s;
+        let Some(step) = record.step.checked_sub(offset + 1) else {
+            continue;
+        };
+        let start = step as f64 * step_s;
         if start >= w0 && start < w1 && record.optimum.len() == r * r {
             for (k, u) in record.optimum.iter().enumerate() {
                 sum[k / r][k % r] += u;

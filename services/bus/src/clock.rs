@@ -83,6 +83,12 @@ impl WallClock {
         (unix_s * self.speed / self.tick_s).floor() as u64
     }
 
+    /// Whether a fleet message of tick `seq` is within [`MAX_SKEW_TICKS`] of
+    /// this clock now.
+    pub fn is_near(&self, seq: u64) -> bool {
+        seq.abs_diff(self.seq_at(unix_now_s())) <= MAX_SKEW_TICKS
+    }
+
     /// When tick `seq` is due, seconds since the epoch.
     pub fn due_unix_s(&self, seq: u64) -> f64 {
         seq as f64 * self.tick_s / self.speed
@@ -109,20 +115,42 @@ impl WallClock {
         }
     }
 
-    /// Waits for the next tick after the last one returned and returns it.
-    /// After a stall longer than a tick, the ticks missed are skipped (live
-    /// mode acts on the latest).
+    /// Waits for the tick after the last one returned (the first: the next
+    /// boundary from now) and returns it; a tick already due is returned at
+    /// once. Cancel-safe: the state changes only when a tick is returned,
+    /// so a wait cut short (by `select!`) waits for the same tick again.
+    /// After a stall of more than [`MAX_LAG_TICKS`], it jumps to the latest
+    /// tick due (live mode acts on the latest).
     pub async fn next(&mut self) -> Tick {
-        let mut seq = (self.last + 1).max(self.seq_at(unix_now_s()) + 1);
+        let now = self.seq_at(unix_now_s());
+        let mut seq = if self.last == 0 {
+            now + 1
+        } else {
+            self.last + 1
+        };
+        if now > seq + MAX_LAG_TICKS {
+            seq = now;
+        }
         let wait = self.due_unix_s(seq) - unix_now_s();
         if wait > 0.0 {
             tokio::time::sleep(Duration::from_secs_f64(wait)).await;
         }
-        seq = seq.max(self.seq_at(unix_now_s()));
         self.last = seq;
         self.tick(seq)
     }
 }
+
+/// Ticks a [`WallClock`] may fall behind before it skips to the latest.
+pub const MAX_LAG_TICKS: u64 = 2;
+
+/// How far (in ticks) a fleet's message may be from a node's own clock: a
+/// message farther off comes from a fleet that numbers its ticks otherwise
+/// (another speed, or a clock of its own), and is refused.
+pub const MAX_SKEW_TICKS: u64 = 10;
+
+/// The reason counted for a message refused by [`WallClock::is_near`].
+pub const OFF_CLOCK: &str =
+    "tick far from this node's own clock (does the fleet number its ticks like it?)";
 
 /// Seconds since the Unix epoch, now.
 pub fn unix_now_s() -> f64 {
@@ -237,6 +265,22 @@ mod tests {
                 upper_s: 100.0
             })
         );
+    }
+
+    #[tokio::test]
+    async fn a_wait_cut_short_waits_for_the_same_tick_again() {
+        let mut clock = match WallClock::new(0.2, 0.8, 1.0, 1) {
+            Ok(c) => c,
+            Err(e) => panic!("{e}"),
+        };
+        let first = clock.next().await.seq;
+        // Cut the wait for the next tick short, past its boundary.
+        let cut = tokio::time::timeout(Duration::from_millis(1), clock.next()).await;
+        assert!(cut.is_err());
+        tokio::time::sleep(Duration::from_millis(250)).await;
+        // The tick whose wait was cut is still the next one, at once.
+        assert_eq!(clock.next().await.seq, first + 1);
+        assert_eq!(clock.next().await.seq, first + 2);
     }
 
     #[tokio::test]

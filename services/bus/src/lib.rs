@@ -13,7 +13,9 @@ use tokio::sync::{mpsc, watch};
 pub use zenoh::Session;
 
 mod clock;
-pub use clock::{Clock, ClockArgs, ClockError, WallClock, unix_now_s};
+pub use clock::{
+    Clock, ClockArgs, ClockError, MAX_LAG_TICKS, MAX_SKEW_TICKS, OFF_CLOCK, WallClock, unix_now_s,
+};
 
 /// A failure of the bus.
 #[derive(Debug, thiserror::Error)]

@@ -23,7 +23,7 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use amod_bus::{
-    BusError, Clock, Publisher, Rejections, Session, Shutdown, Subscription, WallClock,
+    BusError, Clock, OFF_CLOCK, Publisher, Rejections, Session, Shutdown, Subscription, WallClock,
 };
 use amod_city::City;
 use amod_city::regions::nearest_by_time;
@@ -106,6 +106,10 @@ pub struct NodeStats {
     /// was in; the node went on without it (a late plan comes into force
     /// at the next tick).
     pub plans_missed: u64,
+    /// Reports not published because the node did not see the whole step
+    /// (it started in the middle of it, or a tick of it was lost): a
+    /// partial count would be wrong data for the upper layer.
+    pub reports_skipped: u64,
 }
 
 /// The request counts of the upper step in progress.
@@ -143,6 +147,8 @@ struct State {
     /// The last tick whose request counts are taken.
     reported: u64,
     counts: StepCounts,
+    /// Whether `counts` cover every tick of the step in progress.
+    counts_whole: bool,
     /// The upper step in progress (the one after the last upper tick handled).
     step_in_progress: u64,
     plan: Option<PlanInForce>,
@@ -159,6 +165,15 @@ fn is_empty(v: &v1::VehicleState) -> bool {
 type Command = (u32, u32, v1::TargetReason);
 
 impl State {
+    /// On its own clock, whether a fleet message of tick `seq` is too far
+    /// from it to be of the same numbering.
+    fn off_clock(&self, seq: u64) -> bool {
+        self.config
+            .wall_clock
+            .as_ref()
+            .is_some_and(|clock| !clock.is_near(seq))
+    }
+
     /// City-level checks of a snapshot: its region and its nodes.
     fn check_snapshot(&self, snapshot: &RegionVehicles) -> Result<(), &'static str> {
         if snapshot.region != self.config.region {
@@ -217,8 +232,16 @@ impl State {
                 .map(|(&s, _)| s)
                 .collect();
             for seq in lost {
-                self.ticks.remove(&seq);
+                let upper = self.ticks.remove(&seq).is_some_and(|t| t.upper_due);
                 self.stats.skipped += 1;
+                if upper {
+                    // Its step's report is lost; the next step starts clean.
+                    self.counts = StepCounts::default();
+                    self.counts_whole = true;
+                    self.stats.reports_skipped += 1;
+                } else {
+                    self.counts_whole = false;
+                }
             }
         }
         Some(first_complete)
@@ -227,6 +250,12 @@ impl State {
     /// Takes the request counts of tick `seq`; at the end of an upper step,
     /// returns the step's report (published before any plan can exist).
     fn report(&mut self, seq: u64) -> Option<RegionReport> {
+        if self.reported == 0 {
+            // The first tick of a run starts its first step; any other first
+            // tick is in the middle of one (a node started late, or a
+            // fleet without a clock, whose first tick ends a step).
+            self.counts_whole = seq == 1;
+        }
         self.reported = seq;
         let tick = self.ticks.get(&seq).cloned().unwrap_or_default();
         let events = self.events.remove(&seq).unwrap_or_default();
@@ -253,6 +282,10 @@ impl State {
         let snapshot = self.snapshots.get(&seq)?;
         let empty = snapshot.vehicles.iter().filter(|v| is_empty(v)).count() as u32;
         let counts = std::mem::take(&mut self.counts);
+        if !std::mem::replace(&mut self.counts_whole, true) {
+            self.stats.reports_skipped += 1;
+            return None;
+        }
         Some(RegionReport {
             step: tick.upper_step,
             region: here,
@@ -563,6 +596,7 @@ pub async fn run(
         handled: 0,
         reported: 0,
         counts: StepCounts::default(),
+        counts_whole: false,
         step_in_progress: 0,
         plan: None,
         rejections: rejections.clone(),
@@ -598,6 +632,7 @@ pub async fn run(
                 let snapshot = snapshot.message;
                 match state.check_snapshot(&snapshot) {
                     Err(reason) => state.rejections.count(format!("region/{}/vehicles: {reason}", state.config.region)),
+                    Ok(()) if state.off_clock(snapshot.tick_seq) => state.rejections.count(format!("region/{}/vehicles: {OFF_CLOCK}", state.config.region)),
                     Ok(()) if retired => {}
                     Ok(()) if snapshot.tick_seq <= state.reported => state.stats.stale += 1,
                     Ok(()) => { state.snapshots.insert(snapshot.tick_seq, snapshot); }
@@ -607,6 +642,8 @@ pub async fn run(
                 let Some(events) = events else { break };
                 let mut events = events.message;
                 if retired {
+                } else if state.off_clock(events.tick_seq) {
+                    state.rejections.count(format!("requests: {OFF_CLOCK}"));
                 } else if events.tick_seq <= state.reported {
                     state.stats.stale += 1;
                 } else {

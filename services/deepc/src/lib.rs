@@ -406,7 +406,10 @@ pub async fn run(
         while let Some((&step, reports_k)) = by_step.iter().next() {
             // Live mode acts with what it has: once a later step is
             // complete, what this one still lacks will not come.
-            let overtaken = live && by_step.range(step + 1..).any(|(_, later)| later.len() >= r);
+            let overtaken = live
+                && by_step
+                    .range(step.saturating_add(1)..)
+                    .any(|(_, later)| later.len() >= r);
             if reports_k.len() < r {
                 if !overtaken {
                     break;
@@ -421,6 +424,7 @@ pub async fn run(
                 window.last_step = step;
                 warmup_at.retain(|&s, _| s > step);
                 output.steps_lost += 1;
+                save_window(&config, &window);
                 continue;
             }
             // The tick is needed to know who plans; in live mode a lost
@@ -443,6 +447,18 @@ pub async fn run(
             // (Live: a lost forecast gives a failed plan, everybody stays.)
             if published && !forecast_for.contains_key(&(step + 1)) && !overtaken {
                 break;
+            }
+            if window.last_step != 0 && step != window.last_step + 1 {
+                // A gap (steps that got no report at all, or a restart after
+                // downtime): the past must be contiguous, and the plan made
+                // for the step after the last one was never carried out here.
+                tracing::warn!(
+                    step,
+                    last = window.last_step,
+                    "a gap in the steps: the DeePC past starts again"
+                );
+                window.past.clear();
+                window.next_u = None;
             }
             let reports_k = by_step.remove(&step).unwrap_or_default();
             let column = |f: fn(&RegionReport) -> u32| -> Vec<f64> {
