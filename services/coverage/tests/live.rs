@@ -1,7 +1,8 @@
 //! A region node in live mode acts with what it has: when the upper layer's
 //! plan for an upper step does not come (a slow or absent DeePC node), the
 //! node goes on giving coverage targets at the next ticks instead of waiting
-//! for it, and a plan that comes late is put in force at the next tick.
+//! for it, and a plan that comes late is put in force at the next tick. And
+//! it reports only the upper steps it saw whole.
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -11,8 +12,8 @@ use amod_city::{City, Scenario};
 use amod_coverage::NodeConfig;
 use amod_proto::Keys;
 use amod_proto::v1::{
-    self, RegionVehicles, RequestEvents, SolverStatus, TargetBatch, Tick, TransferPlan,
-    VehicleState,
+    self, RegionReport, RegionVehicles, RequestEvents, SolverStatus, TargetBatch, Tick,
+    TransferPlan, VehicleState,
 };
 
 const REGION: u32 = 0;
@@ -199,4 +200,93 @@ async fn a_missing_plan_does_not_stall_the_region_node_in_live_mode() {
     assert_eq!(stats.ticks, 4);
     assert_eq!(stats.plans_missed, 1);
     assert!(stats.rejected.is_empty(), "{:?}", stats.rejected);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_node_started_mid_step_reports_only_whole_steps() {
+    let city = city();
+    let fleet = format!("live-whole-{}", std::process::id());
+    let keys = match Keys::new(&fleet) {
+        Ok(k) => k,
+        Err(e) => panic!("{e}"),
+    };
+    let session = match ZenohArgs::default().open().await {
+        Ok(s) => s,
+        Err(e) => panic!("{e}"),
+    };
+    let mut reports: Subscription<RegionReport> =
+        match Subscription::new(&session, &keys.region_report(REGION), Rejections::default()).await
+        {
+            Ok(s) => s,
+            Err(e) => panic!("{e}"),
+        };
+    let (trigger, shutdown) = Shutdown::new();
+    let config = NodeConfig {
+        fleet: fleet.clone(),
+        region: REGION,
+        coverage: true,
+        expect_plan: false,
+        radius_s: 300.0,
+        warmup_only: false,
+        wall_clock: None,
+    };
+    let node = tokio::spawn(amod_coverage::run(
+        session.clone(),
+        city.clone(),
+        config,
+        shutdown,
+    ));
+    let token = keys.alive(amod_proto::keys::Role::Coverage, &REGION.to_string());
+    for _ in 0..100 {
+        match amod_bus::alive_now(&session, &token).await {
+            Ok(tokens) if !tokens.is_empty() => break,
+            _ => tokio::time::sleep(Duration::from_millis(50)).await,
+        }
+    }
+    // One request issued from region 0 at every tick.
+    let members = &city.partition.members()[REGION as usize];
+    let origin = city.network.node(members[0]).osm_id;
+    let destination = city.network.node(members[1]).osm_id;
+    // The node comes in at tick 5, in the middle of upper step 1 (ticks
+    // 2..=6 here, ending at tick 6); step 2 ends at tick 8.
+    for (seq, upper_step) in [(5, 0), (6, 1), (7, 0), (8, 2)] {
+        let snapshot = RegionVehicles {
+            tick_seq: seq,
+            region: REGION,
+            vehicles: Vec::new(),
+        };
+        let events = RequestEvents {
+            tick_seq: seq,
+            events: vec![v1::RequestEvent {
+                request_id: seq,
+                kind: v1::RequestEventKind::Issued as i32,
+                origin,
+                destination,
+                issue_time_ms: seq * 30_000,
+                vehicle_id: 0,
+            }],
+        };
+        for result in [
+            amod_bus::put(&session, &keys.region_vehicles(REGION), &snapshot).await,
+            amod_bus::put(&session, &keys.requests(), &events).await,
+            amod_bus::put(&session, &keys.clock(), &tick(seq, upper_step)).await,
+        ] {
+            if let Err(e) = result {
+                panic!("{e}");
+            }
+        }
+    }
+    let first = match tokio::time::timeout(Duration::from_secs(10), reports.recv()).await {
+        Ok(Some(r)) => r.message,
+        other => panic!("no report: {other:?}"),
+    };
+    // Step 1 was seen in part: no report. Step 2 whole: ticks 7 and 8.
+    assert_eq!((first.step, first.requests_from), (2, 2), "{first:?}");
+    trigger.trigger();
+    let stats = match node.await {
+        Ok(Ok(stats)) => stats,
+        other => panic!("{other:?}"),
+    };
+    assert_eq!(stats.reports_skipped, 1);
+    assert_eq!(stats.reports, 1);
 }
