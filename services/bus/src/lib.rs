@@ -347,6 +347,25 @@ pub async fn alive_now(session: &Session, pattern: &str) -> Result<Vec<String>, 
     Ok(keys)
 }
 
+/// Waits until a liveliness token under `pattern` is alive, polling every
+/// 20 ms for at most `timeout`; whether one came.
+pub async fn wait_alive(
+    session: &Session,
+    pattern: &str,
+    timeout: std::time::Duration,
+) -> Result<bool, BusError> {
+    let deadline = tokio::time::Instant::now() + timeout;
+    loop {
+        if !alive_now(session, pattern).await?.is_empty() {
+            return Ok(true);
+        }
+        if tokio::time::Instant::now() >= deadline {
+            return Ok(false);
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    }
+}
+
 // ---------------------------------------------------------------------------
 // Process entry
 

@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use amod_bus::{Rejections, Shutdown, Subscription, ZenohArgs};
 use amod_city::{City, Scenario};
-use amod_coverage::NodeConfig;
+use amod_coverage::{NodeConfig, NodeStats};
 use amod_proto::Keys;
 use amod_proto::v1::{
     self, RegionReport, RegionVehicles, RequestEvents, SolverStatus, TargetBatch, Tick,
@@ -65,6 +65,64 @@ fn plan(step: u64, regions: usize) -> TransferPlan {
     }
 }
 
+/// A region node of region 0, on a session of its own, once it is up.
+struct Node {
+    session: amod_bus::Session,
+    keys: Keys,
+    trigger: amod_bus::ShutdownTrigger,
+    handle: tokio::task::JoinHandle<Result<NodeStats, amod_coverage::NodeError>>,
+}
+
+impl Node {
+    async fn stop(self) -> NodeStats {
+        self.trigger.trigger();
+        match self.handle.await {
+            Ok(Ok(stats)) => stats,
+            other => panic!("{other:?}"),
+        }
+    }
+}
+
+async fn start_node(city: &Arc<City>, tag: &str, expect_plan: bool) -> Node {
+    let fleet = format!("{tag}-{}", std::process::id());
+    let keys = match Keys::new(&fleet) {
+        Ok(k) => k,
+        Err(e) => panic!("{e}"),
+    };
+    let session = match ZenohArgs::default().open().await {
+        Ok(s) => s,
+        Err(e) => panic!("{e}"),
+    };
+    let (trigger, shutdown) = Shutdown::new();
+    let config = NodeConfig {
+        fleet,
+        region: REGION,
+        coverage: true,
+        expect_plan,
+        radius_s: 300.0,
+        warmup_only: false,
+        wall_clock: None,
+    };
+    let handle = tokio::spawn(amod_coverage::run(
+        session.clone(),
+        city.clone(),
+        config,
+        shutdown,
+    ));
+    // Up once its liveliness token is (declared after its subscriptions).
+    let token = keys.alive(amod_proto::keys::Role::Coverage, &REGION.to_string());
+    match amod_bus::wait_alive(&session, &token, Duration::from_secs(10)).await {
+        Ok(true) => {}
+        other => panic!("the region node did not come up: {other:?}"),
+    }
+    Node {
+        session,
+        keys,
+        trigger,
+        handle,
+    }
+}
+
 async fn next_batch(batches: &mut Subscription<TargetBatch>) -> TargetBatch {
     match tokio::time::timeout(Duration::from_secs(10), batches.recv()).await {
         Ok(Some(b)) => b.message,
@@ -75,15 +133,8 @@ async fn next_batch(batches: &mut Subscription<TargetBatch>) -> TargetBatch {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_missing_plan_does_not_stall_the_region_node_in_live_mode() {
     let city = city();
-    let fleet = format!("live-{}", std::process::id());
-    let keys = match Keys::new(&fleet) {
-        Ok(k) => k,
-        Err(e) => panic!("{e}"),
-    };
-    let session = match ZenohArgs::default().open().await {
-        Ok(s) => s,
-        Err(e) => panic!("{e}"),
-    };
+    let node = start_node(&city, "live", true).await;
+    let (session, keys) = (node.session.clone(), node.keys.clone());
     let mut batches: Subscription<TargetBatch> = match Subscription::new(
         &session,
         &keys.region_targets(REGION),
@@ -94,30 +145,6 @@ async fn a_missing_plan_does_not_stall_the_region_node_in_live_mode() {
         Ok(s) => s,
         Err(e) => panic!("{e}"),
     };
-    let (trigger, shutdown) = Shutdown::new();
-    let config = NodeConfig {
-        fleet: fleet.clone(),
-        region: REGION,
-        coverage: true,
-        expect_plan: true,
-        radius_s: 300.0,
-        warmup_only: false,
-        wall_clock: None,
-    };
-    let node = tokio::spawn(amod_coverage::run(
-        session.clone(),
-        city.clone(),
-        config,
-        shutdown,
-    ));
-    // Up once its liveliness token is (declared after its subscriptions).
-    let token = keys.alive(amod_proto::keys::Role::Coverage, &REGION.to_string());
-    for _ in 0..100 {
-        match amod_bus::alive_now(&session, &token).await {
-            Ok(tokens) if !tokens.is_empty() => break,
-            _ => tokio::time::sleep(Duration::from_millis(50)).await,
-        }
-    }
 
     // Three idle vehicles standing in region 0, at different nodes.
     let members = &city.partition.members()[REGION as usize];
@@ -192,11 +219,7 @@ async fn a_missing_plan_does_not_stall_the_region_node_in_live_mode() {
     assert_eq!(fourth.tick_seq, 4);
     assert_eq!(relocating(&fourth), 3, "{fourth:?}");
 
-    trigger.trigger();
-    let stats = match node.await {
-        Ok(Ok(stats)) => stats,
-        other => panic!("{other:?}"),
-    };
+    let stats = node.stop().await;
     assert_eq!(stats.ticks, 4);
     assert_eq!(stats.plans_missed, 1);
     assert!(stats.rejected.is_empty(), "{:?}", stats.rejected);
@@ -205,44 +228,14 @@ async fn a_missing_plan_does_not_stall_the_region_node_in_live_mode() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_node_started_mid_step_reports_only_whole_steps() {
     let city = city();
-    let fleet = format!("live-whole-{}", std::process::id());
-    let keys = match Keys::new(&fleet) {
-        Ok(k) => k,
-        Err(e) => panic!("{e}"),
-    };
-    let session = match ZenohArgs::default().open().await {
-        Ok(s) => s,
-        Err(e) => panic!("{e}"),
-    };
+    let node = start_node(&city, "live-whole", false).await;
+    let (session, keys) = (node.session.clone(), node.keys.clone());
     let mut reports: Subscription<RegionReport> =
         match Subscription::new(&session, &keys.region_report(REGION), Rejections::default()).await
         {
             Ok(s) => s,
             Err(e) => panic!("{e}"),
         };
-    let (trigger, shutdown) = Shutdown::new();
-    let config = NodeConfig {
-        fleet: fleet.clone(),
-        region: REGION,
-        coverage: true,
-        expect_plan: false,
-        radius_s: 300.0,
-        warmup_only: false,
-        wall_clock: None,
-    };
-    let node = tokio::spawn(amod_coverage::run(
-        session.clone(),
-        city.clone(),
-        config,
-        shutdown,
-    ));
-    let token = keys.alive(amod_proto::keys::Role::Coverage, &REGION.to_string());
-    for _ in 0..100 {
-        match amod_bus::alive_now(&session, &token).await {
-            Ok(tokens) if !tokens.is_empty() => break,
-            _ => tokio::time::sleep(Duration::from_millis(50)).await,
-        }
-    }
     // One request issued from region 0 at every tick.
     let members = &city.partition.members()[REGION as usize];
     let origin = city.network.node(members[0]).osm_id;
@@ -282,11 +275,7 @@ async fn a_node_started_mid_step_reports_only_whole_steps() {
     };
     // Step 1 was seen in part: no report. Step 2 whole: ticks 7 and 8.
     assert_eq!((first.step, first.requests_from), (2, 2), "{first:?}");
-    trigger.trigger();
-    let stats = match node.await {
-        Ok(Ok(stats)) => stats,
-        other => panic!("{other:?}"),
-    };
+    let stats = node.stop().await;
     assert_eq!(stats.reports_skipped, 1);
     assert_eq!(stats.reports, 1);
 }

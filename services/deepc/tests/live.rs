@@ -70,11 +70,9 @@ async fn a_lost_report_does_not_stall_the_planner_in_live_mode() {
     };
     let node = tokio::spawn(amod_deepc::run(session.clone(), config, shutdown));
     let token = keys.all_alive(amod_proto::keys::Role::Deepc);
-    for _ in 0..100 {
-        match amod_bus::alive_now(&session, &token).await {
-            Ok(tokens) if !tokens.is_empty() => break,
-            _ => tokio::time::sleep(Duration::from_millis(20)).await,
-        }
+    match amod_bus::wait_alive(&session, &token, Duration::from_secs(10)).await {
+        Ok(true) => {}
+        other => panic!("the node did not come up: {other:?}"),
     }
     let put = |step: u64, regions: &'static [u32]| {
         let session = session.clone();

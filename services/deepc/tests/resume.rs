@@ -123,16 +123,10 @@ async fn plan_after_resume(warmup: bool) -> (TransferPlan, Window, u64) {
         wall_clock: None,
     };
     let node = tokio::spawn(amod_deepc::run(session.clone(), config, shutdown));
-    // Wait for the node's token.
-    for _ in 0..100 {
-        if amod_bus::alive_now(&session, &keys.all_alive(amod_proto::keys::Role::Deepc))
-            .await
-            .map(|a| !a.is_empty())
-            .unwrap_or(false)
-        {
-            break;
-        }
-        tokio::time::sleep(Duration::from_millis(20)).await;
+    let token = keys.all_alive(amod_proto::keys::Role::Deepc);
+    match amod_bus::wait_alive(&session, &token, Duration::from_secs(10)).await {
+        Ok(true) => {}
+        other => panic!("the node did not come up: {other:?}"),
     }
     let report = |step: u64, region: u32, s: &Step| RegionReport {
         step,
