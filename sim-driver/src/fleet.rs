@@ -20,7 +20,9 @@
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
-use amod_bus::{BusError, Publisher, Rejections, Session, Shutdown, Subscription, WallClock};
+use amod_bus::{
+    BusError, ClockError, Publisher, Rejections, Session, Shutdown, Subscription, WallClock,
+};
 use amod_proto::keys::Role;
 use amod_proto::v1::{self, TargetBatch};
 use amod_proto::{KeyError, Keys};
@@ -50,14 +52,20 @@ pub enum ClockMode {
 impl ClockMode {
     /// The nodes' own clock when the fleet publishes none (live mode
     /// without a clock): the scenario's T_l and T_u at the fleet's speed,
-    /// carrying `seed`.
-    pub fn wall_clock(&self, scenario: &amod_city::Scenario, seed: u64) -> Option<WallClock> {
+    /// carrying `seed`; an error when those make no clock.
+    pub fn wall_clock(
+        &self,
+        scenario: &amod_city::Scenario,
+        seed: u64,
+    ) -> Result<Option<WallClock>, ClockError> {
         match *self {
             ClockMode::Live {
                 speed,
                 publish_clock: false,
-            } => WallClock::new(scenario.lower.step_s, scenario.upper.step_s, speed, seed).ok(),
-            _ => None,
+            } => {
+                WallClock::new(scenario.lower.step_s, scenario.upper.step_s, speed, seed).map(Some)
+            }
+            _ => Ok(None),
         }
     }
 }
@@ -614,28 +622,15 @@ pub async fn run(
     // Without a clock of its own on the wire, the fleet numbers its ticks
     // like the nodes' wall clocks: it starts at an upper-step boundary of
     // theirs, and its tick seq is that clock's.
-    let wall_clock = match config.mode {
-        ClockMode::Live {
-            speed,
-            publish_clock: false,
-        } => {
-            if config.collection_warmup {
-                return Err(FleetError::NoClock(
-                    "nodes on their own clocks cannot be told that a warm-up is in progress: use an idle warm-up".into(),
-                ));
-            }
-            Some(
-                WallClock::new(
-                    scenario.lower.step_s,
-                    scenario.upper.step_s,
-                    speed,
-                    config.seed,
-                )
-                .map_err(|e| FleetError::NoClock(e.to_string()))?,
-            )
-        }
-        _ => None,
-    };
+    let wall_clock = config
+        .mode
+        .wall_clock(scenario, config.seed)
+        .map_err(|e| FleetError::NoClock(e.to_string()))?;
+    if wall_clock.is_some() && config.collection_warmup {
+        return Err(FleetError::NoClock(
+            "nodes on their own clocks cannot be told that a warm-up is in progress: use an idle warm-up".into(),
+        ));
+    }
     let publish_clock = wall_clock.is_none();
     let seq_base = match &wall_clock {
         Some(clock) => {

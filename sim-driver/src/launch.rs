@@ -246,7 +246,12 @@ pub fn spawn_for_run(
             settings.policy,
             &settings.fleet,
             deepc,
-            settings.mode.wall_clock(&city.scenario, settings.seed),
+            // A bad clock fails the fleet's run with the reason.
+            settings
+                .mode
+                .wall_clock(&city.scenario, settings.seed)
+                .ok()
+                .flatten(),
             shutdown,
         )
     } else {

@@ -182,6 +182,16 @@ impl Clock {
         })
     }
 
+    /// Whether a fleet message of tick `seq` is refused: on the node's own
+    /// clock, when it is too far from it to share its numbering
+    /// ([`WallClock::is_near`]); never with the fleet's clock.
+    pub fn refuses(&self, seq: u64) -> bool {
+        match self {
+            Self::Fleet(_) => false,
+            Self::Wall(wall) => !wall.is_near(seq),
+        }
+    }
+
     /// The next tick; `None` once the fleet's session is closed.
     pub async fn recv(&mut self) -> Option<Received<Tick>> {
         match self {

@@ -165,15 +165,6 @@ fn is_empty(v: &v1::VehicleState) -> bool {
 type Command = (u32, u32, v1::TargetReason);
 
 impl State {
-    /// On its own clock, whether a fleet message of tick `seq` is too far
-    /// from it to be of the same numbering.
-    fn off_clock(&self, seq: u64) -> bool {
-        self.config
-            .wall_clock
-            .as_ref()
-            .is_some_and(|clock| !clock.is_near(seq))
-    }
-
     /// City-level checks of a snapshot: its region and its nodes.
     fn check_snapshot(&self, snapshot: &RegionVehicles) -> Result<(), &'static str> {
         if snapshot.region != self.config.region {
@@ -632,7 +623,7 @@ pub async fn run(
                 let snapshot = snapshot.message;
                 match state.check_snapshot(&snapshot) {
                     Err(reason) => state.rejections.count(format!("region/{}/vehicles: {reason}", state.config.region)),
-                    Ok(()) if state.off_clock(snapshot.tick_seq) => state.rejections.count(format!("region/{}/vehicles: {OFF_CLOCK}", state.config.region)),
+                    Ok(()) if clock.refuses(snapshot.tick_seq) => state.rejections.count(format!("region/{}/vehicles: {OFF_CLOCK}", state.config.region)),
                     Ok(()) if retired => {}
                     Ok(()) if snapshot.tick_seq <= state.reported => state.stats.stale += 1,
                     Ok(()) => { state.snapshots.insert(snapshot.tick_seq, snapshot); }
@@ -642,7 +633,7 @@ pub async fn run(
                 let Some(events) = events else { break };
                 let mut events = events.message;
                 if retired {
-                } else if state.off_clock(events.tick_seq) {
+                } else if clock.refuses(events.tick_seq) {
                     state.rejections.count(format!("requests: {OFF_CLOCK}"));
                 } else if events.tick_seq <= state.reported {
                     state.stats.stale += 1;

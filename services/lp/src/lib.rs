@@ -254,13 +254,6 @@ pub async fn run(
         rejections: rejections.clone(),
         stats: LpStats::default(),
     };
-    // On its own clock, a fleet message far from it has another numbering.
-    let off_clock = |seq: u64| {
-        config
-            .wall_clock
-            .as_ref()
-            .is_some_and(|clock| !clock.is_near(seq))
-    };
     tracing::info!("LP node up");
     loop {
         tokio::select! {
@@ -278,7 +271,7 @@ pub async fn run(
                 let snapshot = snapshot.message;
                 match state.check_snapshot(key_region, &snapshot) {
                     Err(reason) => state.rejections.count(format!("region/*/vehicles: {reason}")),
-                    Ok(()) if off_clock(snapshot.tick_seq) => state.rejections.count(format!("region/*/vehicles: {}", amod_bus::OFF_CLOCK)),
+                    Ok(()) if clock.refuses(snapshot.tick_seq) => state.rejections.count(format!("region/*/vehicles: {}", amod_bus::OFF_CLOCK)),
                     Ok(()) if snapshot.tick_seq <= state.handled => state.stats.stale += 1,
                     Ok(()) => {
                         state.snapshots.entry(snapshot.tick_seq).or_default().entry(snapshot.region).or_insert(snapshot);
@@ -288,7 +281,7 @@ pub async fn run(
             events = requests.recv() => {
                 let Some(events) = events else { break };
                 let events = events.message;
-                if off_clock(events.tick_seq) {
+                if clock.refuses(events.tick_seq) {
                     state.rejections.count(format!("requests: {}", amod_bus::OFF_CLOCK));
                 } else if events.tick_seq <= state.handled {
                     state.stats.stale += 1;
