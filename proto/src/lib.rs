@@ -9,6 +9,7 @@
 //! the layer that has the city loaded; this crate depends on nothing of ours.
 
 pub mod keys;
+mod rules;
 pub mod validate;
 
 /// Version 1 of the protocol: the generated message types.

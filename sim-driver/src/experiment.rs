@@ -303,7 +303,7 @@ pub async fn run_all(
     for &seed in &config.seeds {
         for (row_index, row) in ROWS.iter().enumerate() {
             let vehicles = (scenario_vehicles as f64 * row.fleet_factor).round() as usize;
-            let deepc = matches!(row.policy, Policy::Upper | Policy::UpperLower)
+            let deepc = row.policy.uses_deepc()
                 .then(|| config.deepc.clone());
             jobs.push(Job {
                 settings: job_settings(row.policy, seed, vehicles, row.key),

@@ -4,10 +4,11 @@
 //! separate binaries and talk to the fleet only over Zenoh; they share the
 //! fleet's session, the cheapest path (docs/simulator.md, "Sessions").
 //!
-//! The warm-up runs the data-collection policy for every policy (DESIGN.md
-//! §5): the roles a policy lacks (region nodes for `none`, an upper layer
-//! for `lower`) are filled during the warm-up by warm-up-only stand-ins
-//! started here, also when the policy's own nodes are external processes.
+//! The warm-up runs the data-collection policy for every policy
+//! (docs/simulator.md): the roles a policy lacks (region nodes for `none`,
+//! an upper layer for `lower`) are filled during the warm-up by
+//! warm-up-only stand-ins started here, also when the policy's own nodes
+//! are external processes.
 
 use std::sync::Arc;
 
@@ -18,7 +19,7 @@ use amod_deepc::{DeepcSettings, PlannerConfig, PlannerError, PlannerMode, Planne
 use amod_lp::{LpConfig, LpError, LpStats};
 use tokio::task::JoinHandle;
 
-use crate::run::{self as runs, Policy, RunError, RunReport, RunSettings, Warmup};
+use crate::run::{self as runs, PlannerRole, Policy, RunError, RunReport, RunSettings, Warmup};
 use amod_sim_core::Simulator;
 
 /// The embedded nodes of a run.
@@ -43,6 +44,10 @@ pub enum EmbeddedError {
     /// The LP node.
     #[error(transparent)]
     Lp(#[from] LpError),
+    /// A node's task panicked or was cancelled: a bug, reported rather
+    /// than lost.
+    #[error("an embedded node stopped abnormally: {0}")]
+    Task(#[from] tokio::task::JoinError),
 }
 
 impl Embedded {
@@ -51,26 +56,16 @@ impl Embedded {
     /// The upper-layer node's record is returned when there is one.
     pub async fn join(self) -> Result<Option<PlannerOutput>, EmbeddedError> {
         for handle in self.region_nodes {
-            if let Ok(Err(e)) = handle.await {
-                return Err(e.into());
-            }
+            handle.await??;
         }
-        if let Some(handle) = self.warmup_planner
-            && let Ok(Err(e)) = handle.await
-        {
-            return Err(e.into());
+        if let Some(handle) = self.warmup_planner {
+            handle.await??;
         }
-        if let Some(handle) = self.lp
-            && let Ok(Err(e)) = handle.await
-        {
-            return Err(e.into());
+        if let Some(handle) = self.lp {
+            handle.await??;
         }
         match self.planner {
-            Some(handle) => match handle.await {
-                Ok(Ok(output)) => Ok(Some(output)),
-                Ok(Err(e)) => Err(e.into()),
-                Err(_) => Ok(None),
-            },
+            Some(handle) => Ok(Some(handle.await??)),
             None => Ok(None),
         }
     }
@@ -83,18 +78,12 @@ pub fn region_node_config(
     fleet: &str,
     region: u32,
 ) -> Option<NodeConfig> {
-    let (coverage, expect_plan) = match policy {
-        Policy::None | Policy::Lp => return None,
-        Policy::Lower => (true, false),
-        Policy::Random => (true, true),
-        Policy::Upper => (false, true),
-        Policy::UpperLower => (true, true),
-    };
+    let role = policy.roles().region_nodes?;
     Some(NodeConfig {
         fleet: fleet.to_owned(),
         region,
-        coverage,
-        expect_plan,
+        coverage: role.coverage,
+        expect_plan: role.expect_plan,
         radius_s: city.scenario.lower.radius_s,
         warmup_only: false,
         wall_clock: None,
@@ -177,7 +166,8 @@ pub fn spawn(
             )));
         }
     }
-    if policy == Policy::Lp {
+    let roles = policy.roles();
+    if roles.lp {
         embedded.lp = Some(tokio::spawn(amod_lp::run(
             session.clone(),
             city.clone(),
@@ -188,9 +178,9 @@ pub fn spawn(
             shutdown.clone(),
         )));
     }
-    let mode = match (policy, deepc) {
-        (Policy::Random, _) => Some(PlannerMode::Random),
-        (Policy::Upper | Policy::UpperLower, Some(mut settings)) => {
+    let mode = match (roles.planner, deepc) {
+        (Some(PlannerRole::Random), _) => Some(PlannerMode::Random),
+        (Some(PlannerRole::Deepc), Some(mut settings)) => {
             if wall_clock.is_some() {
                 settings.forecast = amod_deepc::ForecastSource::History;
             }

@@ -5,9 +5,11 @@
 pub mod collect;
 pub mod experiment;
 pub mod figures;
-pub mod fleet;
 pub mod launch;
 pub mod network_report;
 pub mod run;
 pub mod stand_in;
 pub mod sweep;
+
+/// The fleet node (its own crate, `amod-fleet`), under its old path.
+pub use amod_fleet as fleet;

@@ -55,27 +55,82 @@ impl Policy {
         }
     }
 
+    /// The roles this policy runs on the bus: the one table of who runs what.
+    pub fn roles(self) -> Roles {
+        let regions = |coverage, expect_plan| {
+            Some(RegionRole {
+                coverage,
+                expect_plan,
+            })
+        };
+        let (region_nodes, planner, lp) = match self {
+            Policy::None => (None, None, false),
+            Policy::Lower => (regions(true, false), None, false),
+            Policy::Upper => (regions(false, true), Some(PlannerRole::Deepc), false),
+            Policy::UpperLower => (regions(true, true), Some(PlannerRole::Deepc), false),
+            Policy::Lp => (None, None, true),
+            Policy::Random => (regions(true, true), Some(PlannerRole::Random), false),
+        };
+        Roles {
+            region_nodes,
+            planner,
+            lp,
+        }
+    }
+
     /// Region nodes whose answers the fleet waits for at every tick.
     pub fn expected_regions(self, regions: usize) -> Vec<u32> {
-        match self {
-            Policy::None | Policy::Lp => Vec::new(),
-            Policy::Lower | Policy::Upper | Policy::UpperLower | Policy::Random => {
-                (0..regions as u32).collect()
-            }
+        match self.roles().region_nodes {
+            Some(_) => (0..regions as u32).collect(),
+            None => Vec::new(),
         }
     }
 
     /// Whether an upper-layer node plans every upper step.
     pub fn has_planner(self) -> bool {
-        matches!(self, Policy::Upper | Policy::UpperLower | Policy::Random)
+        self.roles().planner.is_some()
     }
+
+    /// Whether the policy plans with DeePC (and so needs collected data).
+    pub fn uses_deepc(self) -> bool {
+        self.roles().planner == Some(PlannerRole::Deepc)
+    }
+}
+
+/// The roles a policy runs on the bus (besides the fleet).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Roles {
+    /// One region node per region, doing this; `None`: no region nodes.
+    pub region_nodes: Option<RegionRole>,
+    /// The upper layer, if any.
+    pub planner: Option<PlannerRole>,
+    /// The LP baseline node.
+    pub lp: bool,
+}
+
+/// What the region nodes of a policy do.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RegionRole {
+    /// Coverage targets for the idle vehicles.
+    pub coverage: bool,
+    /// The upper layer's plan is awaited and carried out.
+    pub expect_plan: bool,
+}
+
+/// How a policy's upper layer plans.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlannerRole {
+    /// Random ratios (data collection).
+    Random,
+    /// DeePC.
+    Deepc,
 }
 
 /// What controls the fleet during the warm-up that precedes the window.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, Serialize)]
 pub enum Warmup {
     /// The data-collection policy (random transfer ratios and coverage
-    /// control), the same for every policy (DESIGN.md §5): every policy
+    /// control), the same for every policy (docs/simulator.md, warm-up): every policy
     /// starts the window from the same fleet state, and DeePC's past is
     /// real data.
     #[default]

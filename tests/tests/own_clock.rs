@@ -1,4 +1,4 @@
-//! A fleet that publishes no clock (a real fleet, DESIGN.md §2): the fleet
+//! A fleet that publishes no clock (a real fleet; docs/simulator.md): the fleet
 //! runs live without a `clock` topic and numbers its snapshots like the
 //! nodes' own wall clocks, which act on their own timers; coverage control
 //! (and the LP baseline, and the random upper layer of data collection)

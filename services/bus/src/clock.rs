@@ -1,4 +1,4 @@
-//! Where a node's ticks come from (DESIGN.md §2): the fleet's `clock` topic
+//! Where a node's ticks come from (docs/simulator.md, "On the bus"): the fleet's `clock` topic
 //! (lockstep, or a simulator in live mode), or, for a fleet that publishes
 //! no clock (a real fleet), the node's own wall-clock timers.
 //!

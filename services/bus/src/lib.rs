@@ -12,7 +12,11 @@ use tokio::sync::{mpsc, watch};
 
 pub use zenoh::Session;
 
+mod assembler;
 mod clock;
+mod node;
+pub use assembler::{Assembler, Next, Refused, Slot};
+pub use node::{NodeArgs, NodeContext, node_main};
 pub use clock::{
     Clock, ClockArgs, ClockError, MAX_LAG_TICKS, MAX_SKEW_TICKS, OFF_CLOCK, WallClock, unix_now_s,
 };

@@ -24,21 +24,28 @@
 //! node resumes where it stopped.
 
 pub mod data;
+mod args;
+mod planner;
+mod solve;
+
+pub use args::Args;
+pub use planner::{Action, Planner};
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
 
 use amod_bus::{BusError, Publisher, Rejections, Session, Shutdown, Subscription, WallClock};
-use amod_deepc_core::{Model, Online, Sample};
+use amod_deepc_core::Model;
 use amod_proto::keys::Role;
-use amod_proto::v1::{self, DemandForecast, RegionReport, TransferPlan};
+use amod_proto::v1::{self, DemandForecast, RegionReport};
 use amod_proto::{KeyError, Keys};
 use rand::Rng;
 use rand_distr::{Distribution, Exp1};
 use serde::{Deserialize, Serialize};
 
 use crate::data::{CollectedData, Step};
+
 
 /// Largest share of a region's empty vehicles sent away by a random plan.
 pub const RANDOM_MAX_LEAVING: f64 = 0.3;
@@ -59,7 +66,7 @@ pub struct PlannerConfig {
     /// Plan only during a run's warm-up, then fall silent.
     pub warmup_only: bool,
     /// Act on these own wall-clock timers instead of the fleet's `clock`
-    /// topic (a fleet that publishes no clock, DESIGN.md §2).
+    /// topic (a fleet that publishes no clock; see docs/simulator.md).
     pub wall_clock: Option<WallClock>,
 }
 
@@ -290,42 +297,6 @@ pub fn random_ratios(rng: &mut impl Rng, regions: usize) -> Vec<f64> {
     theta
 }
 
-fn load_window(config: &PlannerConfig) -> Window {
-    let PlannerMode::Deepc(settings) = &config.mode else {
-        return Window::default();
-    };
-    let Some(path) = &settings.window_file else {
-        return Window::default();
-    };
-    match std::fs::read_to_string(path)
-        .ok()
-        .and_then(|t| serde_json::from_str::<Window>(&t).ok())
-    {
-        Some(w) if w.fleet == config.fleet => {
-            tracing::info!(last_step = w.last_step, path = %path.display(), "resuming from the saved window");
-            w
-        }
-        _ => Window::default(),
-    }
-}
-
-fn save_window(config: &PlannerConfig, window: &Window) {
-    let PlannerMode::Deepc(settings) = &config.mode else {
-        return;
-    };
-    let Some(path) = &settings.window_file else {
-        return;
-    };
-    let tmp = path.with_extension("tmp");
-    let written = serde_json::to_string(window)
-        .map_err(std::io::Error::other)
-        .and_then(|text| std::fs::write(&tmp, text))
-        .and_then(|()| std::fs::rename(&tmp, path));
-    if let Err(e) = written {
-        tracing::warn!(path = %path.display(), error = %e, "cannot save the window");
-    }
-}
-
 /// Runs the node until `shutdown`; returns what it recorded.
 pub async fn run(
     session: Session,
@@ -333,7 +304,6 @@ pub async fn run(
     mut shutdown: Shutdown,
 ) -> Result<PlannerOutput, PlannerError> {
     let keys = Keys::new(&config.fleet)?;
-    let r = config.regions;
     let rejections = Rejections::default();
     let mut reports: Subscription<RegionReport> =
         Subscription::new(&session, &keys.all_region_reports(), rejections.clone()).await?;
@@ -348,256 +318,67 @@ pub async fn run(
         Subscription::new(&session, &keys.forecast(), rejections.clone()).await?;
     let plans = Publisher::new(&session, keys.plan()).await?;
     let _token = amod_bus::declare_alive(&session, keys.alive(Role::Deepc, "0")).await?;
-    let mut seed = 0u64;
-    let mut by_step: BTreeMap<u64, BTreeMap<u32, RegionReport>> = BTreeMap::new();
-    let mut forecast_for: BTreeMap<u64, DemandForecast> = BTreeMap::new();
-    // Whether the tick that ends each upper step belongs to a warm-up.
-    let mut warmup_at: BTreeMap<u64, bool> = BTreeMap::new();
-    let mut window = load_window(&config);
-    window.fleet = config.fleet.clone();
-    let mut output = PlannerOutput {
-        data: CollectedData::new(&config.scenario, r, config.step_s),
-        plans: 0,
-        log: Vec::new(),
-        rejected: BTreeMap::new(),
-        steps_lost: 0,
+    let window_file = match &config.mode {
+        PlannerMode::Deepc(settings) => settings.window_file.clone(),
+        PlannerMode::Random => None,
     };
-    // The fleet waits for every answer (lockstep), or not (live): only in
-    // live mode can a report or a forecast be lost for good.
-    let mut live = false;
+    let window = window_file
+        .as_deref()
+        .and_then(|path| load_window(path, &config.fleet))
+        .unwrap_or_default();
+    let mut planner = Planner::new(config, window, rejections);
     loop {
-        tokio::select! {
+        let actions = tokio::select! {
             tick = clock.recv() => match tick {
-                Some(t) => {
-                    seed = t.message.run_seed;
-                    live = !t.message.lockstep;
-                    if t.message.upper_due {
-                        warmup_at.insert(t.message.upper_step, t.message.warmup);
-                    }
-                }
+                Some(t) => planner.on_tick(&t.message),
                 None => break,
             },
             report = reports.recv() => {
                 let Some(report) = report else { break };
                 let key_region = keys.region_of(&report.key);
-                let report = report.message;
-                if report.region as usize >= r || key_region != Some(report.region) {
-                    rejections.count("region/*/report: unknown region or key mismatch");
-                    continue;
-                }
-                if report.step <= window.last_step {
-                    continue;
-                }
-                tracing::debug!(step = report.step, region = report.region, "report");
-                by_step.entry(report.step).or_default().entry(report.region).or_insert(report);
+                planner.on_report(key_region, report.message)
             }
             forecast = forecasts.recv() => {
                 let Some(forecast) = forecast else { break };
-                let forecast = forecast.message;
-                if forecast.regions as usize != r {
-                    rejections.count("forecast: another number of regions");
-                    continue;
-                }
-                tracing::debug!(step = forecast.step, "forecast");
-                forecast_for.entry(forecast.step).or_insert(forecast);
+                planner.on_forecast(forecast.message)
             }
             _ = shutdown.wait() => break,
-        }
-        while let Some((&step, reports_k)) = by_step.iter().next() {
-            // Live mode acts with what it has: once a later step is
-            // complete, what this one still lacks will not come.
-            let overtaken = live
-                && by_step
-                    .range(step.saturating_add(1)..)
-                    .any(|(_, later)| later.len() >= r);
-            if reports_k.len() < r {
-                if !overtaken {
-                    break;
+        };
+        for action in actions {
+            match action {
+                Action::Publish(plan) => plans.put(&plan).await?,
+                Action::SaveWindow(window) => {
+                    if let Some(path) = &window_file {
+                        save_window(path, &window);
+                    }
                 }
-                tracing::warn!(
-                    step,
-                    "a region report of this step never came: the DeePC past starts again"
-                );
-                by_step.remove(&step);
-                window.past.clear();
-                window.next_u = None;
-                window.last_step = step;
-                warmup_at.retain(|&s, _| s > step);
-                output.steps_lost += 1;
-                save_window(&config, &window);
-                continue;
             }
-            // The tick is needed to know who plans; in live mode a lost
-            // tick is inferred from the next one seen.
-            let Some(warmup) = warmup_at.range(step..).next().map(|(_, &w)| w) else {
-                break;
-            };
-            if config.warmup_only && !warmup {
-                // The warm-up is over: the policy under test has no upper layer.
-                by_step.clear();
-                forecast_for.clear();
-                break;
-            }
-            let deepc = match &config.mode {
-                PlannerMode::Deepc(settings) if !warmup => Some(settings),
-                _ => None,
-            };
-            // DeePC needs the forecast of the next steps.
-            let published = deepc.is_some_and(|d| d.forecast == ForecastSource::Published);
-            // (Live: a lost forecast gives a failed plan, everybody stays.)
-            if published && !forecast_for.contains_key(&(step + 1)) && !overtaken {
-                break;
-            }
-            if window.last_step != 0 && step != window.last_step + 1 {
-                // A gap (steps that got no report at all, or a restart after
-                // downtime): the past must be contiguous, and the plan made
-                // for the step after the last one was never carried out here.
-                tracing::warn!(
-                    step,
-                    last = window.last_step,
-                    "a gap in the steps: the DeePC past starts again"
-                );
-                window.past.clear();
-                window.next_u = None;
-            }
-            let reports_k = by_step.remove(&step).unwrap_or_default();
-            let column = |f: fn(&RegionReport) -> u32| -> Vec<f64> {
-                reports_k.values().map(|x| f(x) as f64).collect()
-            };
-            let e = column(|x| x.empty_vehicles);
-            // u_k: what was planned for this step; without a plan, everybody stayed.
-            let (u, e_used) = window.next_u.take().unwrap_or_else(|| {
-                let stay = (0..r * r)
-                    .map(|k| if k / r == k % r { e[k / r] } else { 0.0 })
-                    .collect();
-                (stay, e.clone())
-            });
-            let recorded = Step {
-                step,
-                u,
-                w_o: column(|x| x.requests_from),
-                w_d: column(|x| x.requests_to),
-                y: column(|x| x.answered),
-                e: e_used,
-            };
-            output.data.steps.push(recorded.clone());
-            window.past.push(recorded);
-            window.last_step = step;
-            if let PlannerMode::Deepc(settings) = &config.mode {
-                let excess = window.past.len().saturating_sub(settings.t_ini);
-                window.past.drain(..excess);
-            }
-            let (theta, u_next, status, solve_us) = match deepc {
-                None => {
-                    let mut rng =
-                        amod_city::rng::stream(seed, &format!("random-plan/{}", step + 1));
-                    let theta = random_ratios(&mut rng, r);
-                    let u: Vec<f64> = (0..r * r).map(|k| theta[k] * e[k / r]).collect();
-                    (theta, u, v1::SolverStatus::Solved, 0)
-                }
-                Some(settings) => {
-                    let forecast = match settings.forecast {
-                        ForecastSource::Published => {
-                            forecast_for.remove(&(step + 1)).unwrap_or_default()
-                        }
-                        ForecastSource::History => {
-                            history_forecast(&window.past, r, settings.horizon, step + 1)
-                        }
-                    };
-                    deepc_plan(settings, &window.past, &forecast, &e)
-                }
-            };
-            if matches!(config.mode, PlannerMode::Random) {
-                // Random mode keeps no window.
-                window.past.clear();
-            }
-            warmup_at.retain(|&s, _| s > step);
-            // Forecasts for steps already planned can never be used.
-            forecast_for.retain(|&s, _| s > step + 1);
-            let plan = TransferPlan {
-                step: step + 1,
-                regions: r as u32,
-                transfers: u_next.iter().map(|x| (x + 1e-9).floor()).collect(),
-                ratios: theta,
-                status: status as i32,
-                objective: 0.0,
-                optimum: u_next.clone(),
-                solve_time_us: solve_us,
-            };
-            plans.put(&plan).await?;
-            tracing::debug!(step = plan.step, status = ?status, "plan published");
-            output.plans += 1;
-            output.log.push(PlanRecord {
-                step: step + 1,
-                optimum: u_next.clone(),
-                status,
-                solve_us,
-            });
-            window.next_u = Some((u_next, e));
-            save_window(&config, &window);
         }
     }
-    output.rejected = rejections.snapshot();
-    Ok(output)
+    Ok(planner.into_output())
 }
 
-/// The DeePC plan for the next step: `(θ, u*, status, solve µs)`. Until
-/// T_ini steps are known, or when the solve fails, nobody moves (θ = I,
-/// u = diag(e)).
-fn deepc_plan(
-    settings: &DeepcSettings,
-    past: &[Step],
-    forecast: &DemandForecast,
-    e: &[f64],
-) -> (Vec<f64>, Vec<f64>, v1::SolverStatus, u64) {
-    let r = e.len();
-    let stay = |status| {
-        let theta = (0..r * r)
-            .map(|k| if k / r == k % r { 1.0 } else { 0.0 })
-            .collect();
-        let u = (0..r * r)
-            .map(|k| if k / r == k % r { e[k / r] } else { 0.0 })
-            .collect();
-        (theta, u, status, 0)
-    };
-    if past.len() < settings.t_ini || forecast.horizon as usize != settings.horizon {
-        return stay(v1::SolverStatus::Failed);
+/// The window saved in `path` for `fleet`, if there is one.
+fn load_window(path: &std::path::Path, fleet: &str) -> Option<Window> {
+    let window = std::fs::read_to_string(path)
+        .ok()
+        .and_then(|t| serde_json::from_str::<Window>(&t).ok())
+        .filter(|w| w.fleet == fleet)?;
+    tracing::info!(last_step = window.last_step, path = %path.display(), "resuming from the saved window");
+    Some(window)
+}
+
+/// Saves `window` into `path` (written aside, then renamed: a crash never
+/// leaves half a file).
+fn save_window(path: &std::path::Path, window: &Window) {
+    let tmp = path.with_extension("tmp");
+    let written = serde_json::to_string(window)
+        .map_err(std::io::Error::other)
+        .and_then(|text| std::fs::write(&tmp, text))
+        .and_then(|()| std::fs::rename(&tmp, path));
+    if let Err(e) = written {
+        tracing::warn!(path = %path.display(), error = %e, "cannot save the window");
     }
-    let online = Online {
-        past: past
-            .iter()
-            .map(|s| Sample {
-                u: s.u.clone(),
-                w_o: s.w_o.clone(),
-                w_d: s.w_d.clone(),
-                y: s.y.clone(),
-            })
-            .collect(),
-        forecast: (0..settings.horizon)
-            .map(|i| {
-                (
-                    forecast.requests_from[i * r..(i + 1) * r].to_vec(),
-                    forecast.requests_to[i * r..(i + 1) * r].to_vec(),
-                )
-            })
-            .collect(),
-        empty: e.to_vec(),
-    };
-    let started = std::time::Instant::now();
-    let plan = settings.model.solve(&online, settings.time_limit_s);
-    let solve_us = started.elapsed().as_micros() as u64;
-    let status = match plan.status {
-        amod_deepc_core::Status::Solved => v1::SolverStatus::Solved,
-        amod_deepc_core::Status::AlmostSolved => v1::SolverStatus::AlmostSolved,
-        amod_deepc_core::Status::Infeasible => v1::SolverStatus::Infeasible,
-        amod_deepc_core::Status::TimeLimit => v1::SolverStatus::TimeLimit,
-        amod_deepc_core::Status::Failed => v1::SolverStatus::Failed,
-    };
-    if !plan.status.is_usable() {
-        let (theta, u, _, _) = stay(status);
-        return (theta, u, status, solve_us);
-    }
-    (plan.ratios, plan.optimum[0].clone(), status, solve_us)
 }
 
 #[cfg(test)]

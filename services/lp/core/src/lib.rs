@@ -1,4 +1,4 @@
-//! The assignment of the LP baseline (Alonso-Mora et al. 2017; DESIGN.md §8):
+//! The assignment of the LP baseline (Alonso-Mora et al. 2017; docs/lp.md):
 //! every lower-layer tick, idle vehicles are assigned to pending unassigned
 //! requests so that exactly `min(#vehicles, #requests)` pairs are formed and
 //! their total travel time is least.

@@ -5,7 +5,6 @@ use std::process::{Command, Stdio};
 
 use sim_driver::run::Policy;
 
-#[path = "../../../tests/support/processes.rs"]
 mod support;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -13,7 +12,7 @@ async fn a_separate_lp_process_gives_the_embedded_metrics() {
     let (embedded, process) =
         support::embedded_and_processes(Policy::Lp, "lp", |scenario, fleet, endpoint| {
             vec![
-                Command::new(env!("CARGO_BIN_EXE_amod-lp"))
+                Command::new(support::binary("amod-lp"))
                     .args(["--scenario", &scenario.display().to_string()])
                     .args(["--fleet", fleet, "--connect", endpoint])
                     .stdout(Stdio::null())

@@ -6,7 +6,6 @@ use std::process::{Command, Stdio};
 
 use sim_driver::run::Policy;
 
-#[path = "../../../tests/support/processes.rs"]
 mod support;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -15,7 +14,7 @@ async fn separate_processes_give_the_embedded_metrics() {
         support::embedded_and_processes(Policy::Lower, "coverage", |scenario, fleet, endpoint| {
             (0..5)
                 .map(|region| {
-                    Command::new(env!("CARGO_BIN_EXE_amod-coverage"))
+                    Command::new(support::binary("amod-coverage"))
                         .args(["--scenario", &scenario.display().to_string()])
                         .args(["--region", &region.to_string(), "--fleet", fleet])
                         .args(["--connect", endpoint])

@@ -1,5 +1,5 @@
 //! Shared by the tests that run a policy's nodes as separate processes
-//! (`services/coverage/tests/processes.rs`, `services/lp/tests/process.rs`):
+//! (`coverage_processes.rs`, `lp_process.rs`):
 //! the same short built-in run, once with every node embedded on the
 //! fleet's session and once with the nodes as processes reached over
 //! loopback TCP (the fleet listens, the processes connect).
@@ -14,7 +14,29 @@ use amod_city::{City, Scenario};
 use sim_driver::fleet::ClockMode;
 use sim_driver::run::{Policy, RunReport, RunSettings};
 
-const SCENARIO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenarios/builtin.toml");
+const SCENARIO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/builtin.toml");
+
+/// The workspace binary `name`, next to this test's own directory
+/// (`cargo test --workspace` builds every binary of the workspace).
+pub fn binary(name: &str) -> PathBuf {
+    let exe = match std::env::current_exe() {
+        Ok(e) => e,
+        Err(e) => panic!("{e}"),
+    };
+    // target/<profile>/deps/<this test> → target/<profile>/<name>
+    let path = exe
+        .parent()
+        .and_then(Path::parent)
+        .map(|dir| dir.join(name))
+        .unwrap_or_default();
+    if !path.is_file() {
+        panic!(
+            "{} is missing: build the workspace's binaries first (cargo test --workspace does)",
+            path.display()
+        );
+    }
+    path
+}
 
 /// A short built-in scenario written to a scratch file named after `tag`
 /// (the processes read it too).

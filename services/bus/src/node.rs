@@ -1,0 +1,87 @@
+//! What every node binary shares: its flags ([`NodeArgs`]) and its `main`
+//! ([`node_main`]): load the scenario's city, make the clock, open the
+//! session, stop on SIGINT or SIGTERM, close the session, report an error
+//! without a backtrace.
+
+use std::future::Future;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+
+use amod_city::{City, Scenario};
+use anyhow::Context;
+
+use crate::{ClockArgs, Session, Shutdown, WallClock, ZenohArgs};
+
+/// The flags every node takes (`#[command(flatten)]` them into its own).
+#[derive(Debug, Clone, clap::Args)]
+pub struct NodeArgs {
+    /// Scenario file (TOML): the same as the fleet's.
+    #[arg(long, value_name = "FILE")]
+    pub scenario: PathBuf,
+    /// Directory against which the scenario's relative data paths are resolved.
+    #[arg(long, value_name = "DIR", env = "AMOD_DATA_DIR")]
+    pub data_dir: Option<PathBuf>,
+    /// Deployment name: every key is under amod/<FLEET>/.
+    #[arg(long, default_value = "default", value_name = "NAME")]
+    pub fleet: String,
+    /// Where the node's ticks come from.
+    #[command(flatten)]
+    pub clock: ClockArgs,
+    /// The Zenoh session.
+    #[command(flatten)]
+    pub zenoh: ZenohArgs,
+}
+
+/// What a node's body is given by [`node_main`].
+#[derive(Debug)]
+pub struct NodeContext {
+    /// The scenario read from `--scenario`.
+    pub scenario: Scenario,
+    /// Its city, loaded.
+    pub city: Arc<City>,
+    /// The deployment name.
+    pub fleet: String,
+    /// The node's own clock (`--own-clock`), if asked for.
+    pub wall_clock: Option<WallClock>,
+    /// The open session (closed by [`node_main`] when the body returns).
+    pub session: Session,
+    /// Fires on SIGINT or SIGTERM.
+    pub shutdown: Shutdown,
+}
+
+/// The whole `main` of a node binary: loads the city of `args.scenario`,
+/// makes the clock, opens the session, runs `body` until it returns (a
+/// signal fires its shutdown), closes the session and exits 0, or reports
+/// the error (`error: …`, exit code 1).
+pub fn node_main<F, Fut>(args: NodeArgs, body: F) -> ExitCode
+where
+    F: FnOnce(NodeContext) -> Fut,
+    Fut: Future<Output = anyhow::Result<()>>,
+{
+    crate::process_main(
+        async move {
+            let scenario = Scenario::read(&args.scenario)?;
+            let city = City::load(&scenario, args.data_dir.as_deref())
+                .with_context(|| format!("cannot load the city of {}", args.scenario.display()))?;
+            let wall_clock = args
+                .clock
+                .wall_clock(scenario.lower.step_s, scenario.upper.step_s)?;
+            let session = args.zenoh.open().await?;
+            let (trigger, shutdown) = Shutdown::new();
+            crate::trigger_on_signals(trigger);
+            let context = NodeContext {
+                scenario,
+                city: Arc::new(city),
+                fleet: args.fleet,
+                wall_clock,
+                session: session.clone(),
+                shutdown,
+            };
+            let result = body(context).await;
+            let _ = session.close().await;
+            result
+        },
+        |_: &anyhow::Error| 1,
+    )
+}

@@ -1,0 +1,79 @@
+//! The flags of the `amod-deepc` binary.
+
+use std::path::PathBuf;
+
+use amod_bus::{NodeArgs, NodeContext};
+use anyhow::Context;
+
+use crate::data::CollectedData;
+use crate::{DeepcSettings, ForecastSource, PlannerConfig, PlannerMode};
+
+/// The amod upper-layer node: at every upper step, from the region reports
+/// and the demand forecast, the DeePC transfer plan for the next step (or,
+/// with --random, random ratios for data collection). During a run's warm-up
+/// it plans random ratios whatever its mode, so that its past is real
+/// data-collection data. Runs until SIGINT or SIGTERM.
+#[derive(Debug, Clone, clap::Parser)]
+#[command(name = "amod-deepc", version, about, long_about = None)]
+pub struct Args {
+    /// Collected data (from `amod-sim collect`); required unless --random.
+    #[arg(long, value_name = "FILE", required_unless_present_any = ["random", "warmup_only"])]
+    pub data: Option<PathBuf>,
+    /// Plan random ratios (the data-collection policy) instead of DeePC.
+    #[arg(long)]
+    pub random: bool,
+    /// Serve only a run's warm-up (random plans), then fall silent: stands
+    /// in for a policy without an upper layer (e.g. `lower`). Implies --random.
+    #[arg(long)]
+    pub warmup_only: bool,
+    /// α of the objective (default: the scenario's upper.alpha).
+    #[arg(long)]
+    pub alpha: Option<f64>,
+    /// Forecast from the node's own past (the mean of the last T_ini steps)
+    /// instead of the `forecast` topic.
+    #[arg(long)]
+    pub history_forecast: bool,
+    /// Keep the rolling window in FILE, and resume from it at start.
+    #[arg(long, value_name = "FILE")]
+    pub window: Option<PathBuf>,
+    /// The flags every node takes.
+    #[command(flatten)]
+    pub node: NodeArgs,
+}
+
+impl Args {
+    /// The node's configuration: reads the data and builds the DeePC model
+    /// unless the node plans at random.
+    pub fn config(&self, node: &NodeContext) -> anyhow::Result<PlannerConfig> {
+        let upper = &node.scenario.upper;
+        let mode = if self.random || self.warmup_only {
+            PlannerMode::Random
+        } else {
+            let path = self
+                .data
+                .as_deref()
+                .context("--data FILE is required without --random")?;
+            let data = CollectedData::read(path)?;
+            let alpha = self.alpha.unwrap_or(upper.alpha);
+            let mut settings = DeepcSettings::for_city(&node.city, &data, alpha, self.window.clone())
+                .with_context(|| format!("cannot build the DeePC model from {}", path.display()))?;
+            if self.history_forecast {
+                settings.forecast = ForecastSource::History;
+            } else if node.wall_clock.is_some() {
+                tracing::warn!(
+                    "--own-clock without --history-forecast: a fleet without a clock publishes no forecast, so the node waits for one from another publisher on the forecast topic"
+                );
+            }
+            PlannerMode::Deepc(settings)
+        };
+        Ok(PlannerConfig {
+            fleet: node.fleet.clone(),
+            regions: node.city.partition.count(),
+            scenario: node.scenario.name.clone(),
+            step_s: upper.step_s,
+            mode,
+            warmup_only: self.warmup_only,
+            wall_clock: node.wall_clock.clone(),
+        })
+    }
+}

@@ -1,0 +1,281 @@
+//! The upper-layer node's logic, without I/O: ticks, region reports and
+//! forecasts in; plans to publish and windows to save out. The Zenoh loop
+//! of [`crate::run`] only feeds it.
+
+use std::collections::BTreeMap;
+
+use amod_bus::{Assembler, Rejections, Slot};
+use amod_proto::v1::{DemandForecast, RegionReport, Tick, TransferPlan};
+
+use crate::data::{CollectedData, Step};
+use crate::solve::{deepc_plan, random_plan};
+use crate::{ForecastSource, PlanRecord, PlannerConfig, PlannerMode, PlannerOutput, Window};
+
+/// What the node has to do.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Action {
+    /// Publish a plan on `plan`.
+    Publish(TransferPlan),
+    /// Keep the rolling window (in the window file, if there is one).
+    SaveWindow(Window),
+}
+
+/// The region reports of one upper step.
+#[derive(Debug, Default)]
+struct StepReports {
+    by_region: BTreeMap<u32, RegionReport>,
+    regions: usize,
+}
+
+impl Slot for StepReports {
+    fn is_complete(&self) -> bool {
+        self.regions > 0 && self.by_region.len() >= self.regions
+    }
+}
+
+/// The upper-layer node: feed it messages, carry out the actions it returns.
+#[derive(Debug)]
+pub struct Planner {
+    config: PlannerConfig,
+    /// Upper steps waiting for their reports.
+    steps: Assembler<StepReports>,
+    /// Forecasts by the first step they cover.
+    forecasts: BTreeMap<u64, DemandForecast>,
+    /// Whether the tick that ends each upper step belongs to a warm-up.
+    warmup_at: BTreeMap<u64, bool>,
+    window: Window,
+    /// The run's seed, from the last tick.
+    seed: u64,
+    /// The fleet waits for every answer (lockstep), or not (live): only in
+    /// live mode can a report or a forecast be lost for good.
+    live: bool,
+    output: PlannerOutput,
+    rejections: Rejections,
+}
+
+impl Planner {
+    /// A planner resuming from `window` (the default one to start afresh);
+    /// refusals are counted in `rejections`.
+    pub fn new(config: PlannerConfig, mut window: Window, rejections: Rejections) -> Self {
+        window.fleet = config.fleet.clone();
+        Self {
+            output: PlannerOutput {
+                data: CollectedData::new(&config.scenario, config.regions, config.step_s),
+                plans: 0,
+                log: Vec::new(),
+                rejected: BTreeMap::new(),
+                steps_lost: 0,
+            },
+            steps: Assembler::after(window.last_step),
+            forecasts: BTreeMap::new(),
+            warmup_at: BTreeMap::new(),
+            window,
+            seed: 0,
+            live: false,
+            config,
+            rejections,
+        }
+    }
+
+    /// Everything recorded so far (refusals included).
+    pub fn output(&self) -> PlannerOutput {
+        PlannerOutput {
+            rejected: self.rejections.snapshot(),
+            ..self.output.clone()
+        }
+    }
+
+    /// Consumes the planner: everything it recorded.
+    pub fn into_output(self) -> PlannerOutput {
+        PlannerOutput {
+            rejected: self.rejections.snapshot(),
+            ..self.output
+        }
+    }
+
+    /// A tick from the clock.
+    pub fn on_tick(&mut self, tick: &Tick) -> Vec<Action> {
+        self.seed = tick.run_seed;
+        self.live = !tick.lockstep;
+        if tick.upper_due {
+            self.warmup_at.insert(tick.upper_step, tick.warmup);
+        }
+        self.drain()
+    }
+
+    /// A region report, from the key of region `key_region`. The first
+    /// report of a region and step wins; reports of steps over are ignored.
+    pub fn on_report(&mut self, key_region: Option<u32>, report: RegionReport) -> Vec<Action> {
+        let regions = self.config.regions;
+        if report.region as usize >= regions || key_region != Some(report.region) {
+            self.rejections
+                .count("region/*/report: unknown region or key mismatch");
+            return Vec::new();
+        }
+        let Ok(slot) = self.steps.slot(report.step) else {
+            return Vec::new();
+        };
+        tracing::debug!(step = report.step, region = report.region, "report");
+        slot.regions = regions;
+        slot.by_region.entry(report.region).or_insert(report);
+        self.drain()
+    }
+
+    /// A demand forecast (the first one for a step wins).
+    pub fn on_forecast(&mut self, forecast: DemandForecast) -> Vec<Action> {
+        if forecast.regions as usize != self.config.regions {
+            self.rejections.count("forecast: another number of regions");
+            return Vec::new();
+        }
+        tracing::debug!(step = forecast.step, "forecast");
+        self.forecasts.entry(forecast.step).or_insert(forecast);
+        self.drain()
+    }
+
+    /// Every step that can be planned now, in order.
+    fn drain(&mut self) -> Vec<Action> {
+        let mut actions = Vec::new();
+        while let Some((step, reports)) = self.steps.oldest() {
+            // Live mode acts with what it has: once a later step is
+            // complete, what this one still lacks will not come.
+            let overtaken = self.live && self.steps.overtaken(step);
+            if !reports.is_complete() {
+                if !overtaken {
+                    break;
+                }
+                tracing::warn!(
+                    step,
+                    "a region report of this step never came: the DeePC past starts again"
+                );
+                self.steps.take(step);
+                self.window.past.clear();
+                self.window.next_u = None;
+                self.window.last_step = step;
+                self.warmup_at.retain(|&s, _| s > step);
+                self.output.steps_lost += 1;
+                actions.push(Action::SaveWindow(self.window.clone()));
+                continue;
+            }
+            // The tick is needed to know who plans; in live mode a lost
+            // tick is inferred from the next one seen.
+            let Some(warmup) = self.warmup_at.range(step..).next().map(|(_, &w)| w) else {
+                break;
+            };
+            if self.config.warmup_only && !warmup {
+                // The warm-up is over: the policy under test has no upper layer.
+                self.steps.clear();
+                self.forecasts.clear();
+                break;
+            }
+            let deepc = match &self.config.mode {
+                PlannerMode::Deepc(settings) if !warmup => Some(settings),
+                _ => None,
+            };
+            // DeePC needs the forecast of the next steps (live: a lost
+            // forecast gives a failed plan, everybody stays).
+            let published = deepc.is_some_and(|d| d.forecast == ForecastSource::Published);
+            if published && !self.forecasts.contains_key(&(step + 1)) && !overtaken {
+                break;
+            }
+            let Some(reports) = self.steps.take(step) else {
+                break;
+            };
+            actions.extend(self.plan_step(step, &reports.by_region, warmup));
+        }
+        actions
+    }
+
+    /// Records step `step` from its reports and plans step `step + 1`.
+    fn plan_step(
+        &mut self,
+        step: u64,
+        reports: &BTreeMap<u32, RegionReport>,
+        warmup: bool,
+    ) -> [Action; 2] {
+        let r = self.config.regions;
+        let window = &mut self.window;
+        if window.last_step != 0 && step != window.last_step + 1 {
+            // A gap (steps that got no report at all, or a restart after
+            // downtime): the past must be contiguous, and the plan made
+            // for the step after the last one was never carried out here.
+            tracing::warn!(
+                step,
+                last = window.last_step,
+                "a gap in the steps: the DeePC past starts again"
+            );
+            window.past.clear();
+            window.next_u = None;
+        }
+        let column = |f: fn(&RegionReport) -> u32| -> Vec<f64> {
+            reports.values().map(|x| f(x) as f64).collect()
+        };
+        let e = column(|x| x.empty_vehicles);
+        // u_k: what was planned for this step; without a plan, everybody stayed.
+        let (u, e_used) = window.next_u.take().unwrap_or_else(|| {
+            let stay = (0..r * r)
+                .map(|k| if k / r == k % r { e[k / r] } else { 0.0 })
+                .collect();
+            (stay, e.clone())
+        });
+        let recorded = Step {
+            step,
+            u,
+            w_o: column(|x| x.requests_from),
+            w_d: column(|x| x.requests_to),
+            y: column(|x| x.answered),
+            e: e_used,
+        };
+        self.output.data.steps.push(recorded.clone());
+        window.past.push(recorded);
+        window.last_step = step;
+        let deepc = match &self.config.mode {
+            PlannerMode::Deepc(settings) => {
+                let excess = window.past.len().saturating_sub(settings.t_ini);
+                window.past.drain(..excess);
+                Some(settings).filter(|_| !warmup)
+            }
+            PlannerMode::Random => None,
+        };
+        let (theta, u_next, status, solve_us) = match deepc {
+            None => random_plan(self.seed, step + 1, &e),
+            Some(settings) => {
+                let forecast = match settings.forecast {
+                    ForecastSource::Published => {
+                        self.forecasts.remove(&(step + 1)).unwrap_or_default()
+                    }
+                    ForecastSource::History => {
+                        crate::history_forecast(&window.past, r, settings.horizon, step + 1)
+                    }
+                };
+                deepc_plan(settings, &window.past, &forecast, &e)
+            }
+        };
+        if matches!(self.config.mode, PlannerMode::Random) {
+            // Random mode keeps no window.
+            window.past.clear();
+        }
+        self.warmup_at.retain(|&s, _| s > step);
+        // Forecasts for steps already planned can never be used.
+        self.forecasts.retain(|&s, _| s > step + 1);
+        let plan = TransferPlan {
+            step: step + 1,
+            regions: r as u32,
+            transfers: u_next.iter().map(|x| (x + 1e-9).floor()).collect(),
+            ratios: theta,
+            status: status as i32,
+            objective: 0.0,
+            optimum: u_next.clone(),
+            solve_time_us: solve_us,
+        };
+        tracing::debug!(step = plan.step, status = ?status, "plan published");
+        self.output.plans += 1;
+        self.output.log.push(PlanRecord {
+            step: step + 1,
+            optimum: u_next.clone(),
+            status,
+            solve_us,
+        });
+        window.next_u = Some((u_next, e));
+        [Action::Publish(plan), Action::SaveWindow(window.clone())]
+    }
+}

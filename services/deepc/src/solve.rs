@@ -1,0 +1,80 @@
+//! Making one plan: random ratios (data collection) or the DeePC optimum.
+
+use amod_deepc_core::{Online, Sample};
+use amod_proto::v1::{self, DemandForecast};
+
+use crate::DeepcSettings;
+use crate::data::Step;
+
+/// A plan's parts: `(θ, u*, status, solve µs)`.
+pub(crate) type PlanParts = (Vec<f64>, Vec<f64>, v1::SolverStatus, u64);
+
+/// Random ratios for step `step` (drawn from the run's `seed`) and
+/// `u = θ · e` row-wise: the data-collection policy.
+pub(crate) fn random_plan(seed: u64, step: u64, e: &[f64]) -> PlanParts {
+    let r = e.len();
+    let mut rng = amod_city::rng::stream(seed, &format!("random-plan/{step}"));
+    let theta = crate::random_ratios(&mut rng, r);
+    let u: Vec<f64> = (0..r * r).map(|k| theta[k] * e[k / r]).collect();
+    (theta, u, v1::SolverStatus::Solved, 0)
+}
+
+/// The DeePC plan for the next step: `(θ, u*, status, solve µs)`. Until
+/// T_ini steps are known, or when the solve fails, nobody moves (θ = I,
+/// u = diag(e)).
+pub(crate) fn deepc_plan(
+    settings: &DeepcSettings,
+    past: &[Step],
+    forecast: &DemandForecast,
+    e: &[f64],
+) -> PlanParts {
+    let r = e.len();
+    let stay = |status| {
+        let theta = (0..r * r)
+            .map(|k| if k / r == k % r { 1.0 } else { 0.0 })
+            .collect();
+        let u = (0..r * r)
+            .map(|k| if k / r == k % r { e[k / r] } else { 0.0 })
+            .collect();
+        (theta, u, status, 0)
+    };
+    if past.len() < settings.t_ini || forecast.horizon as usize != settings.horizon {
+        return stay(v1::SolverStatus::Failed);
+    }
+    let online = Online {
+        past: past
+            .iter()
+            .map(|s| Sample {
+                u: s.u.clone(),
+                w_o: s.w_o.clone(),
+                w_d: s.w_d.clone(),
+                y: s.y.clone(),
+            })
+            .collect(),
+        forecast: (0..settings.horizon)
+            .map(|i| {
+                (
+                    forecast.requests_from[i * r..(i + 1) * r].to_vec(),
+                    forecast.requests_to[i * r..(i + 1) * r].to_vec(),
+                )
+            })
+            .collect(),
+        empty: e.to_vec(),
+    };
+    let started = std::time::Instant::now();
+    let plan = settings.model.solve(&online, settings.time_limit_s);
+    let solve_us = started.elapsed().as_micros() as u64;
+    let status = match plan.status {
+        amod_deepc_core::Status::Solved => v1::SolverStatus::Solved,
+        amod_deepc_core::Status::AlmostSolved => v1::SolverStatus::AlmostSolved,
+        amod_deepc_core::Status::Infeasible => v1::SolverStatus::Infeasible,
+        amod_deepc_core::Status::TimeLimit => v1::SolverStatus::TimeLimit,
+        amod_deepc_core::Status::Failed => v1::SolverStatus::Failed,
+    };
+    if !plan.status.is_usable() {
+        let (theta, u, _, _) = stay(status);
+        return (theta, u, status, solve_us);
+    }
+    (plan.ratios, plan.optimum[0].clone(), status, solve_us)
+}
+

@@ -1,0 +1,189 @@
+//! The nodes' answers to a tick: awaited in lockstep (every expected region
+//! node, then the LP node), taken as they come in live mode; checked
+//! against the city and applied in region order.
+
+use std::collections::BTreeMap;
+use std::time::Duration;
+
+use amod_bus::Shutdown;
+use amod_proto::v1;
+use amod_sim_core::Simulator;
+
+use crate::bus::Bus;
+use crate::wire::{self, Command};
+use crate::{FleetError, FleetStats};
+
+/// Applies the commands of `region`'s node; a command for a vehicle that is
+/// no longer empty, or no longer in that region (live mode), is skipped.
+pub(crate) fn apply(
+    sim: &mut Simulator,
+    region: Option<u32>,
+    commands: &[Command],
+    stats: &mut FleetStats,
+) {
+    for &(vehicle, node, reason) in commands {
+        if region.is_some_and(|r| sim.region_of_vehicle(vehicle) != r) {
+            stats.stale_targets += 1;
+            continue;
+        }
+        match sim.apply_target(vehicle, node, reason) {
+            Ok(()) => stats.targets_applied += 1,
+            Err(_) => stats.stale_targets += 1,
+        }
+    }
+}
+
+/// Lockstep: waits for the answer of every expected region to `tick`;
+/// returns the commands by region (applied in region order by the caller).
+pub(crate) async fn await_regions(
+    bus: &mut Bus,
+    sim: &Simulator,
+    expected: &[u32],
+    tick: &v1::Tick,
+    timeout: Duration,
+    shutdown: &mut Shutdown,
+    stats: &mut FleetStats,
+) -> Result<BTreeMap<u32, Vec<Command>>, FleetError> {
+    let mut answers: BTreeMap<u32, Vec<Command>> = BTreeMap::new();
+    let deadline = tokio::time::Instant::now() + timeout;
+    while answers.len() < expected.len() {
+        let received = tokio::select! {
+            received = bus.targets.recv() => received,
+            _ = tokio::time::sleep_until(deadline) => None,
+            _ = shutdown.wait() => return Err(FleetError::Interrupted { sim_time_s: sim.time_s() }),
+        };
+        let Some(received) = received else {
+            let region = expected
+                .iter()
+                .copied()
+                .find(|r| !answers.contains_key(r))
+                .unwrap_or_default();
+            return Err(FleetError::Silent {
+                region,
+                tick: tick.seq,
+                sim_time_s: sim.time_s(),
+                timeout,
+                key: bus.keys.region_targets(region),
+            });
+        };
+        let Some(region) = bus.keys.region_of(&received.key) else {
+            bus.rejections.count("targets on an unexpected key");
+            continue;
+        };
+        let batch = received.message;
+        if batch.tick_seq != tick.seq
+            || !expected.contains(&region)
+            || answers.contains_key(&region)
+        {
+            stats.stale_messages += 1;
+            continue;
+        }
+        match wire::commands(sim, Some(region), &batch) {
+            Ok(commands) => {
+                answers.insert(region, commands);
+            }
+            Err(reason) => bus
+                .rejections
+                .count(format!("region/{region}/targets: {reason}")),
+        }
+    }
+    Ok(answers)
+}
+
+/// Live mode: applies every region batch that came since the last tick,
+/// the newest of each expected region once (older or repeated ones are
+/// stale); `applied` says whether targets are applied at this tick at all.
+pub(crate) fn take_live_regions(
+    bus: &mut Bus,
+    sim: &mut Simulator,
+    expected: &[u32],
+    applied: bool,
+    last_applied: &mut BTreeMap<u32, u64>,
+    stats: &mut FleetStats,
+) {
+    while let Some(received) = bus.targets.try_recv() {
+        let Some(region) = bus.keys.region_of(&received.key) else {
+            bus.rejections.count("targets on an unexpected key");
+            continue;
+        };
+        let batch = received.message;
+        // Answers to ticks before control, or to warm-up ticks from nodes
+        // the policy lacks, trail in and are ignored.
+        if batch.tick_seq < bus.first_controlled
+            || (batch.tick_seq < bus.first_window && !expected.contains(&region))
+        {
+            continue;
+        }
+        if !applied
+            || !expected.contains(&region)
+            || last_applied
+                .get(&region)
+                .is_some_and(|&s| batch.tick_seq <= s)
+        {
+            stats.stale_messages += 1;
+            continue;
+        }
+        match wire::commands(sim, Some(region), &batch) {
+            Ok(commands) => {
+                last_applied.insert(region, batch.tick_seq);
+                apply(sim, Some(region), &commands, stats);
+            }
+            Err(reason) => bus
+                .rejections
+                .count(format!("region/{region}/targets: {reason}")),
+        }
+    }
+}
+
+/// The LP node's answer to `tick`: awaited in lockstep (`timeout`), the
+/// latest one that came in live mode (`None`).
+pub(crate) async fn lp_answer(
+    bus: &mut Bus,
+    sim: &Simulator,
+    tick: &v1::Tick,
+    timeout: Option<Duration>,
+    shutdown: &mut Shutdown,
+    stats: &mut FleetStats,
+) -> Result<Option<Vec<Command>>, FleetError> {
+    let mut latest: Option<Vec<Command>> = None;
+    match timeout {
+        Some(answer_timeout) => {
+            let deadline = tokio::time::Instant::now() + answer_timeout;
+            while latest.is_none() {
+                let received = tokio::select! {
+                    received = bus.lp_targets.recv() => received,
+                    _ = tokio::time::sleep_until(deadline) => None,
+                    _ = shutdown.wait() => return Err(FleetError::Interrupted { sim_time_s: sim.time_s() }),
+                };
+                let Some(received) = received else {
+                    return Err(FleetError::LpSilent {
+                        tick: tick.seq,
+                        sim_time_s: sim.time_s(),
+                        timeout: answer_timeout,
+                        key: bus.keys.lp_targets(),
+                    });
+                };
+                if received.message.tick_seq != tick.seq {
+                    stats.stale_messages += 1;
+                    continue;
+                }
+                match wire::commands(sim, None, &received.message) {
+                    Ok(commands) => latest = Some(commands),
+                    Err(reason) => bus.rejections.count(format!("lp/targets: {reason}")),
+                }
+            }
+        }
+        None => {
+            while let Some(received) = bus.lp_targets.try_recv() {
+                if received.message.tick_seq < bus.first_window {
+                    continue;
+                }
+                match wire::commands(sim, None, &received.message) {
+                    Ok(commands) => latest = Some(commands),
+                    Err(reason) => bus.rejections.count(format!("lp/targets: {reason}")),
+                }
+            }
+        }
+    }
+    Ok(latest)
+}

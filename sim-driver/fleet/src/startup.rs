@@ -1,0 +1,155 @@
+//! Before the first tick: waiting for the nodes a run needs, and, without a
+//! clock on the wire, lining the fleet's tick numbers up with the nodes'
+//! own clocks.
+
+use std::time::{Duration, Instant};
+
+use amod_bus::{Session, Shutdown, WallClock};
+use amod_proto::Keys;
+use amod_proto::keys::Role;
+use amod_proto::v1;
+
+use crate::wire::millis;
+use crate::{FleetConfig, FleetError};
+
+/// Polls the liveliness tokens under `pattern` every 50 ms until `ready`
+/// accepts them: `Ok(None)` then, or `Ok(Some(last answer))` after `timeout`.
+async fn wait_for(
+    session: &Session,
+    pattern: &str,
+    timeout: Duration,
+    shutdown: &mut Shutdown,
+    ready: impl Fn(&[String]) -> bool,
+) -> Result<Option<Vec<String>>, FleetError> {
+    let start = Instant::now();
+    loop {
+        let alive = amod_bus::alive_now(session, pattern).await?;
+        if ready(&alive) {
+            return Ok(None);
+        }
+        if start.elapsed() >= timeout {
+            return Ok(Some(alive));
+        }
+        tokio::select! {
+            _ = tokio::time::sleep(Duration::from_millis(50)) => {}
+            _ = shutdown.wait() => return Err(FleetError::Interrupted { sim_time_s: 0.0 }),
+        }
+    }
+}
+
+/// Waits until every node the run needs has declared its liveliness token:
+/// the upper layer, the LP node, the expected region nodes (every region
+/// with a collection warm-up).
+pub(crate) async fn wait_for_nodes(
+    session: &Session,
+    keys: &Keys,
+    config: &FleetConfig,
+    regions: usize,
+    shutdown: &mut Shutdown,
+) -> Result<(), FleetError> {
+    let timeout = config.startup_timeout;
+    let any = |alive: &[String]| !alive.is_empty();
+    if config.expect_planner || config.collection_warmup {
+        let pattern = keys.all_alive(Role::Deepc);
+        if wait_for(session, &pattern, timeout, shutdown, any).await?.is_some() {
+            return Err(FleetError::PlannerNotRunning { pattern, timeout });
+        }
+    }
+    if config.expect_lp {
+        let pattern = keys.all_alive(Role::Lp);
+        if wait_for(session, &pattern, timeout, shutdown, any).await?.is_some() {
+            return Err(FleetError::LpNotRunning { pattern, timeout });
+        }
+    }
+    let expected: Vec<u32> = if config.collection_warmup {
+        (0..regions as u32).collect()
+    } else {
+        config.expected_regions.clone()
+    };
+    if expected.is_empty() {
+        return Ok(());
+    }
+    let missing = |alive: &[String]| -> Vec<u32> {
+        expected
+            .iter()
+            .copied()
+            .filter(|r| !alive.contains(&keys.alive(Role::Coverage, &r.to_string())))
+            .collect()
+    };
+    let pattern = keys.all_alive(Role::Coverage);
+    match wait_for(session, &pattern, timeout, shutdown, |alive| missing(alive).is_empty()).await? {
+        None => Ok(()),
+        Some(alive) => Err(FleetError::NotRunning {
+            missing: missing(&alive),
+            pattern,
+            timeout,
+        }),
+    }
+}
+
+/// How the fleet numbers its ticks: the `n`-th tick of the run (from 1) is
+/// `base + n`; upper steps end every `ticks_per_upper` ticks after the first.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Numbering {
+    /// The wire number of the tick before the first.
+    pub base: u64,
+    /// T_u / T_l.
+    pub ticks_per_upper: u64,
+    /// The wire number of the run's upper step 0.
+    pub upper_base: u64,
+}
+
+impl Numbering {
+    /// The fleet's own numbering (with its clock on the wire): from 1.
+    pub fn own(ticks_per_upper: u64) -> Self {
+        Self {
+            base: 0,
+            ticks_per_upper,
+            upper_base: 0,
+        }
+    }
+
+    /// The numbering of the nodes' own `clock` (no clock on the wire):
+    /// waits for that clock's next upper-step boundary, the run's first tick.
+    pub async fn of_wall_clock(
+        clock: &WallClock,
+        shutdown: &mut Shutdown,
+    ) -> Result<Self, FleetError> {
+        let per_upper = clock.ticks_per_upper();
+        let now = clock.seq_at(amod_bus::unix_now_s());
+        let start = (now / per_upper + 1) * per_upper;
+        let wait = clock.due_unix_s(start) - amod_bus::unix_now_s();
+        if wait > 0.0 {
+            tokio::select! {
+                _ = tokio::time::sleep(Duration::from_secs_f64(wait)) => {}
+                _ = shutdown.wait() => return Err(FleetError::Interrupted { sim_time_s: 0.0 }),
+            }
+        }
+        // The start is a multiple of T_u / T_l: its upper step is whole.
+        Ok(Self {
+            base: start - 1,
+            ticks_per_upper: per_upper,
+            upper_base: start / per_upper,
+        })
+    }
+
+    /// The `n`-th tick of the run (from 1), at simulated time `sim_time_s`.
+    pub fn tick(&self, n: u64, sim_time_s: f64, config: &FleetConfig, warmup: bool) -> v1::Tick {
+        let k = n - 1;
+        let upper_due = k > 0 && k.is_multiple_of(self.ticks_per_upper);
+        v1::Tick {
+            seq: self.base + n,
+            sim_time_ms: millis(sim_time_s),
+            lower_due: true,
+            upper_due,
+            upper_step: if upper_due {
+                k / self.ticks_per_upper + self.upper_base
+            } else {
+                0
+            },
+            run_seed: config.seed,
+            lockstep: matches!(config.mode, crate::ClockMode::Lockstep { .. }),
+            warmup,
+        }
+    }
+}
