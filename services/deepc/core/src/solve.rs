@@ -1,0 +1,349 @@
+//! The online part: one solve of the reduced QP through its dual, for the
+//! measured past, the forecast and the empty vehicles of this step.
+//!
+//! [`Model::solve`] runs in phases, each a private method below: the known
+//! right-hand side, the known coordinates of c by forward substitution, the
+//! objective and constraints over the free coordinates, the dual QP, its
+//! solve by Clarabel, the primal optimum recovered from the dual one, and
+//! the plan read off the optimum.
+
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT,
+    SolverStatus as ClarabelStatus, SupportedConeT,
+};
+
+use crate::{Model, Online, Plan, Status, ratios};
+
+/// The dual QP of one step, `min ½ νᵀ K D⁻¹ Kᵀ ν + linearᵀ ν` with
+/// `ν = (μ, λ)`, `λ ≥ 0`, and the linear term of the primal in z that the
+/// primal optimum is recovered with.
+struct DualQp {
+    /// `q_z = Vᵀ q`: the primal linear term in z.
+    q_z: Vec<f64>,
+    /// `D⁻¹ q_z`.
+    q_scaled: Vec<f64>,
+    /// `K D⁻¹ q_z + b`, one entry per constraint.
+    linear: Vec<f64>,
+}
+
+/// What Clarabel found for the dual QP.
+struct DualSolution {
+    /// How it ended (usable).
+    status: Status,
+    /// The multipliers ν.
+    nu: Vec<f64>,
+    /// The dual objective at ν.
+    value: f64,
+}
+
+impl Model {
+    /// Solves for the plan of this step. Never panics: bad inputs give a
+    /// plan with a failed status that keeps every vehicle where it is.
+    pub fn solve(&self, online: &Online, time_limit_s: f64) -> Plan {
+        let r = self.dims.regions;
+        let Some((b, y_ini)) = self.known_values(online) else {
+            return Plan::stay(r, Status::Failed);
+        };
+        let Some(ck) = self.known_coordinates(&b) else {
+            return Plan::stay(r, Status::Infeasible);
+        };
+        let (q, constant) = self.objective(&ck, &y_ini);
+        let (rhs, equalities) = self.constraint_rhs(&ck, &online.empty);
+        let dual = self.dual_problem(&q, &rhs);
+        let solution = match self.solve_dual(&dual, equalities, time_limit_s) {
+            Ok(solution) => solution,
+            Err(status) => return Plan::stay(r, status),
+        };
+        let (cf, primal_value) = self.primal(&dual, &solution);
+        self.plan(&ck, &cf, solution.status, primal_value + constant)
+    }
+
+    /// Phase 1, the known right-hand side: `(u_ini, w̃_ini, ŵ)` in row order,
+    /// and `y_ini`. `None` when the inputs do not have the model's sizes or
+    /// hold a number that is not finite.
+    fn known_values(&self, online: &Online) -> Option<(Vec<f64>, Vec<f64>)> {
+        let d = self.dims;
+        let r = d.regions;
+        let m = d.m();
+        if online.past.len() != d.t_ini
+            || online.forecast.len() != d.horizon
+            || online.empty.len() != r
+        {
+            return None;
+        }
+        let mut b = Vec::with_capacity(self.blocks.known());
+        for s in &online.past {
+            b.extend_from_slice(&s.u);
+        }
+        for s in &online.past {
+            b.extend(s.w_reduced());
+        }
+        for (wo, wd) in &online.forecast {
+            if wo.len() != r || wd.len() != r {
+                return None;
+            }
+            b.extend_from_slice(wo);
+            b.extend_from_slice(&wd[..r - 1]);
+        }
+        let y_ini: Vec<f64> = online
+            .past
+            .iter()
+            .flat_map(|s| s.y.iter().copied())
+            .collect();
+        if b.len() != self.blocks.known()
+            || b.iter()
+                .chain(&y_ini)
+                .chain(&online.empty)
+                .any(|x| !x.is_finite())
+            || online
+                .past
+                .iter()
+                .any(|s| s.u.len() != m || s.y.len() != r || s.w_o.len() != r || s.w_d.len() != r)
+        {
+            return None;
+        }
+        Some((b, y_ini))
+    }
+
+    /// Phase 2, the known coordinates `c_k` of c, by forward substitution
+    /// in the known rows `L_k c = b`. A dependent known row adds no
+    /// coordinate but must agree with the earlier ones; `None` when one does
+    /// not (the past and the forecast contradict the data: infeasible).
+    fn known_coordinates(&self, b: &[f64]) -> Option<Vec<f64>> {
+        let kr = self.known_rank;
+        let mut ck = vec![0.0; kr];
+        let mut next = 0;
+        for (i, &bi) in b.iter().enumerate() {
+            let row = self.row(i);
+            let dot: f64 = (0..next).map(|t| row[t] * ck[t]).sum();
+            if next < kr && self.pivots[next] == i {
+                ck[next] = (bi - dot) / row[next];
+                next += 1;
+            } else if (bi - dot).abs() > 1e-6 * (bi.abs() + 1.0) {
+                return None;
+            }
+        }
+        Some(ck)
+    }
+
+    /// Row `i` of `H g = L c` split into what the known coordinates give
+    /// (`L_{i,k} · c_k`) and the coefficients of the free ones.
+    fn split<'a>(&'a self, ck: &[f64], i: usize) -> (f64, &'a [f64]) {
+        let kr = self.known_rank;
+        let row = self.row(i);
+        let fixed: f64 = row[..kr].iter().zip(ck).map(|(a, c)| a * c).sum();
+        (fixed, &row[kr..])
+    }
+
+    /// Phase 3, the objective over the free coordinates `c_f`: its linear
+    /// term q and its constant, from the costs of u_f and y_f, the slack
+    /// `λ_y‖Y_p g − y_ini‖²` and `λ_g‖c_k‖²` (the Hessian is data-only, in
+    /// the model).
+    fn objective(&self, ck: &[f64], y_ini: &[f64]) -> (Vec<f64>, f64) {
+        let d = self.dims;
+        let r = d.regions;
+        let m = d.m();
+        let mut q = vec![0.0; self.free()];
+        let mut constant = self.weights.lambda_g * ck.iter().map(|c| c * c).sum::<f64>();
+        let mut add = |coef: f64, i: usize, q: &mut Vec<f64>| {
+            let (fixed, a) = self.split(ck, i);
+            constant += coef * fixed;
+            for (qx, ax) in q.iter_mut().zip(a) {
+                *qx += coef * ax;
+            }
+        };
+        for step in 0..d.horizon {
+            for c in 0..m {
+                add(self.weights.r[c], self.blocks.uf.0 + step * m + c, &mut q);
+            }
+            for c in 0..r {
+                add(
+                    -self.weights.alpha * self.weights.q[c],
+                    self.blocks.yf.0 + step * r + c,
+                    &mut q,
+                );
+            }
+        }
+        for (k, &yi) in y_ini.iter().enumerate() {
+            let (fixed, a) = self.split(ck, self.blocks.yp.0 + k);
+            let residual = fixed - yi;
+            constant += self.weights.lambda_y * residual * residual;
+            for (qx, ax) in q.iter_mut().zip(a) {
+                *qx += 2.0 * self.weights.lambda_y * residual * ax;
+            }
+        }
+        (q, constant)
+    }
+
+    /// Phase 4, the right-hand side of the constraints (their matrix K is
+    /// data-only, in the model): the first step's row sums equal to the
+    /// empty vehicles `empty` (an equality each, counted in the second
+    /// value), then u_f ≥ 0 and y_f ≥ 0.
+    fn constraint_rhs(&self, ck: &[f64], empty: &[f64]) -> (Vec<f64>, usize) {
+        let r = self.dims.regions;
+        let mut rhs = Vec::with_capacity(self.constraints.nrows());
+        // `empty` has one entry per region (checked by `known_values`).
+        for (i, &e) in empty.iter().enumerate() {
+            let fixed_sum: f64 = (0..r)
+                .map(|j| self.split(ck, self.blocks.uf.0 + i * r + j).0)
+                .sum();
+            rhs.push(e - fixed_sum);
+        }
+        let equalities = rhs.len();
+        for i in (self.blocks.uf.0..self.blocks.uf.1).chain(self.blocks.yf.0..self.blocks.yf.1) {
+            rhs.push(self.split(ck, i).0);
+        }
+        (rhs, equalities)
+    }
+
+    /// Phase 5, the dual QP, exact for this convex QP (strong duality) and
+    /// much smaller: with ν = (μ, λ), λ ≥ 0,
+    ///   min ½ νᵀ K D⁻¹ Kᵀ ν + (K D⁻¹ q + b)ᵀ ν,   z = −D⁻¹ (q + Kᵀ ν),
+    /// and the primal optimum is minus the dual one, less ½ qᵀ D⁻¹ q. Its
+    /// Hessian is data-only; this builds the linear term, with q in z.
+    fn dual_problem(&self, q: &[f64], rhs: &[f64]) -> DualQp {
+        let free = self.free();
+        let q_z: Vec<f64> = (0..free)
+            .map(|k| (0..free).map(|x| self.basis[(x, k)] * q[x]).sum())
+            .collect();
+        let q_scaled: Vec<f64> = q_z
+            .iter()
+            .zip(&self.eigenvalues)
+            .map(|(q, d)| q / d)
+            .collect();
+        let linear: Vec<f64> = (0..rhs.len())
+            .map(|i| {
+                (0..free)
+                    .map(|k| self.constraints[(i, k)] * q_scaled[k])
+                    .sum::<f64>()
+                    + rhs[i]
+            })
+            .collect();
+        DualQp {
+            q_z,
+            q_scaled,
+            linear,
+        }
+    }
+
+    /// Phase 6, the dual QP solved by Clarabel within `time_limit_s`, with
+    /// the first `equalities` multipliers free and the others ≥ 0. `Err`
+    /// holds the status of a solve whose result is not usable.
+    fn solve_dual(
+        &self,
+        dual: &DualQp,
+        equalities: usize,
+        time_limit_s: f64,
+    ) -> Result<DualSolution, Status> {
+        let n_c = dual.linear.len();
+        let cones: Vec<SupportedConeT<f64>> = vec![NonnegativeConeT(n_c - equalities)];
+        let Ok(settings) = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .time_limit(time_limit_s)
+            .build()
+        else {
+            return Err(Status::Failed);
+        };
+        let zeros = vec![0.0; n_c - equalities];
+        let Ok(mut solver) = DefaultSolver::new(
+            &self.dual_hessian,
+            &dual.linear,
+            &self.dual_bounds,
+            &zeros,
+            &cones,
+            settings,
+        ) else {
+            return Err(Status::Failed);
+        };
+        solver.solve();
+        let status = match solver.solution.status {
+            ClarabelStatus::Solved => Status::Solved,
+            ClarabelStatus::AlmostSolved => Status::AlmostSolved,
+            // An unbounded dual is an infeasible primal.
+            ClarabelStatus::PrimalInfeasible
+            | ClarabelStatus::DualInfeasible
+            | ClarabelStatus::AlmostPrimalInfeasible
+            | ClarabelStatus::AlmostDualInfeasible => Status::Infeasible,
+            ClarabelStatus::MaxTime => Status::TimeLimit,
+            _ => Status::Failed,
+        };
+        if !status.is_usable() {
+            return Err(status);
+        }
+        Ok(DualSolution {
+            status,
+            value: solver.solution.obj_val,
+            nu: std::mem::take(&mut solver.solution.x),
+        })
+    }
+
+    /// Phase 7, the primal optimum from the dual one: `z = −D⁻¹(q + Kᵀ ν)`,
+    /// then `c_f = V z`, and the primal objective without its constant.
+    fn primal(&self, dual: &DualQp, solution: &DualSolution) -> (Vec<f64>, f64) {
+        let free = self.free();
+        let n_c = dual.linear.len();
+        let nu = &solution.nu;
+        let z: Vec<f64> = (0..free)
+            .map(|k| {
+                -(dual.q_z[k]
+                    + (0..n_c)
+                        .map(|i| self.constraints[(i, k)] * nu[i])
+                        .sum::<f64>())
+                    / self.eigenvalues[k]
+            })
+            .collect();
+        let quadratic: f64 = dual
+            .q_z
+            .iter()
+            .zip(&dual.q_scaled)
+            .map(|(q, s)| q * s)
+            .sum();
+        let primal_value = -(solution.value + 0.5 * quadratic);
+        let cf: Vec<f64> = (0..free)
+            .map(|x| (0..free).map(|k| self.basis[(x, k)] * z[k]).sum())
+            .collect();
+        (cf, primal_value)
+    }
+
+    /// Phase 8, the plan: u_f and y_f of the optimum `c = (c_k, c_f)`
+    /// (clipped at 0 against rounding), its `objective`, the floored
+    /// transfers of the first step and the ratios. A failed plan when the
+    /// numbers are not finite.
+    fn plan(&self, ck: &[f64], cf: &[f64], status: Status, objective: f64) -> Plan {
+        let d = self.dims;
+        let r = d.regions;
+        let m = d.m();
+        let value = |i: usize| -> f64 {
+            let (fixed, a) = self.split(ck, i);
+            fixed + a.iter().zip(cf).map(|(x, c)| x * c).sum::<f64>()
+        };
+        let optimum: Vec<Vec<f64>> = (0..d.horizon)
+            .map(|s| {
+                (0..m)
+                    .map(|c| value(self.blocks.uf.0 + s * m + c).max(0.0))
+                    .collect()
+            })
+            .collect();
+        let predicted_y = (0..d.horizon)
+            .map(|s| {
+                (0..r)
+                    .map(|c| value(self.blocks.yf.0 + s * r + c).max(0.0))
+                    .collect()
+            })
+            .collect();
+        if !objective.is_finite() || optimum.iter().flatten().any(|x| !x.is_finite()) {
+            return Plan::stay(r, Status::Failed);
+        }
+        let transfers = optimum[0].iter().map(|x| (x + 1e-9).floor()).collect();
+        let ratios = ratios(&optimum, r);
+        Plan {
+            status,
+            transfers,
+            ratios,
+            objective,
+            predicted_y,
+            optimum,
+            free: self.free(),
+        }
+    }
+}
