@@ -14,7 +14,7 @@ use std::time::Duration;
 use amod_bus::{Shutdown, ZenohArgs};
 use amod_city::City;
 use amod_deepc::DeepcSettings;
-use amod_sim_core::{Sample, Simulator, Vehicle};
+use amod_sim_core::{Simulator, StateSample, Vehicle};
 use tokio::sync::Semaphore;
 
 use crate::fleet::{ClockMode, Forecast};
@@ -112,14 +112,21 @@ pub enum ExperimentError {
     /// Writing the results.
     #[error("cannot write {path}: {cause}")]
     Write {
-        /// The file.
+        /// The file that could not be written.
         path: PathBuf,
-        /// Why.
+        /// The I/O error.
         cause: std::io::Error,
     },
     /// A run task died.
     #[error("a run task failed: {0}")]
     Task(String),
+}
+
+impl ExperimentError {
+    /// Whether a run stopped on a shutdown signal.
+    pub fn is_interrupted(&self) -> bool {
+        matches!(self, ExperimentError::Run(e) if e.is_interrupted())
+    }
 }
 
 /// How the runs of a batch reach their nodes.
@@ -175,7 +182,7 @@ pub struct JobResult {
     /// The report (with `sum_u` when an upper layer planned).
     pub report: RunReport,
     /// The fleet-state samples, one per minute.
-    pub samples: Vec<Sample>,
+    pub samples: Vec<StateSample>,
     /// The fleet in the middle of the window: time and vehicles.
     pub snapshot: Option<(f64, Vec<Vehicle>)>,
 }
@@ -303,8 +310,7 @@ pub async fn run_all(
     for &seed in &config.seeds {
         for (row_index, row) in ROWS.iter().enumerate() {
             let vehicles = (scenario_vehicles as f64 * row.fleet_factor).round() as usize;
-            let deepc = row.policy.uses_deepc()
-                .then(|| config.deepc.clone());
+            let deepc = row.policy.uses_deepc().then(|| config.deepc.clone());
             jobs.push(Job {
                 settings: job_settings(row.policy, seed, vehicles, row.key),
                 deepc,

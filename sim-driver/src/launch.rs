@@ -19,7 +19,8 @@ use amod_deepc::{DeepcSettings, PlannerConfig, PlannerError, PlannerMode, Planne
 use amod_lp::{LpConfig, LpError, LpStats};
 use tokio::task::JoinHandle;
 
-use crate::run::{self as runs, PlannerRole, Policy, RunError, RunReport, RunSettings, Warmup};
+use crate::fleet::FleetError;
+use crate::run::{self as runs, PlannerRole, Policy, RunReport, RunSettings, Warmup};
 use amod_sim_core::Simulator;
 
 /// The embedded nodes of a run.
@@ -265,10 +266,17 @@ pub fn spawn_for_run(
 pub enum LaunchError {
     /// The fleet.
     #[error(transparent)]
-    Run(#[from] RunError),
+    Fleet(#[from] FleetError),
     /// A node.
     #[error(transparent)]
     Node(#[from] EmbeddedError),
+}
+
+impl LaunchError {
+    /// Whether the run stopped on a shutdown signal.
+    pub fn is_interrupted(&self) -> bool {
+        matches!(self, LaunchError::Fleet(e) if e.is_interrupted())
+    }
 }
 
 /// One run: spawns what it needs ([`spawn_for_run`]) on `node_session`,

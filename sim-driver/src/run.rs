@@ -243,14 +243,6 @@ pub struct RunReport {
     pub load_ms: f64,
 }
 
-/// Why a run cannot be done.
-#[derive(Debug, thiserror::Error)]
-pub enum RunError {
-    /// The fleet node failed.
-    #[error(transparent)]
-    Fleet(#[from] FleetError),
-}
-
 /// The end of a run: the scenario's horizon, and at least until every
 /// request of the window is settled.
 pub fn end_s(city: &City, params: &SimParams) -> f64 {
@@ -277,7 +269,7 @@ pub fn prepare(city: &Arc<City>, settings: &RunSettings) -> (Simulator, FleetCon
         expected_regions: settings.policy.expected_regions(city.partition.count()),
         control_from_s: city.scenario.window().0,
         collection_warmup: settings.warmup == Warmup::Collection,
-        expect_lp: settings.policy == Policy::Lp,
+        expect_lp: settings.policy.roles().lp,
         end_s: end,
         startup_timeout: settings.startup_timeout,
         expect_planner: settings.policy.has_planner(),
@@ -294,7 +286,7 @@ pub async fn run(
     settings: &RunSettings,
     shutdown: Shutdown,
     progress: Progress<'_>,
-) -> Result<(RunReport, Simulator), RunError> {
+) -> Result<(RunReport, Simulator), FleetError> {
     let (mut sim, config, offered_load) = prepare(&city, settings);
     let stats = fleet::run(session, &mut sim, &config, shutdown, progress).await?;
     Ok((report(&city, settings, &sim, &stats, offered_load), sim))

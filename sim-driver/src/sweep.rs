@@ -32,11 +32,18 @@ pub enum SweepError {
     /// A file.
     #[error("cannot write {path}: {cause}")]
     Write {
-        /// The file.
+        /// The file that could not be written.
         path: std::path::PathBuf,
-        /// Why.
+        /// The I/O error.
         cause: std::io::Error,
     },
+}
+
+impl SweepError {
+    /// Whether a run stopped on a shutdown signal.
+    pub fn is_interrupted(&self) -> bool {
+        matches!(self, SweepError::Run(e) if e.is_interrupted())
+    }
 }
 
 /// A callback for each finished run: label, seed, report, finished, total.

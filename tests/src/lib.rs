@@ -1,7 +1,7 @@
 //! Shared helpers of the workspace integration tests (see `tests/`).
 
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// The real-data directory from `AMOD_DATA_DIR`, or `None` after telling the
 /// person running the tests, on the terminal itself (not the captured output),
@@ -39,4 +39,26 @@ pub fn workspace_root() -> PathBuf {
 /// Path of a file of the workspace, from the `tests/` package.
 pub fn workspace_file(relative: &str) -> PathBuf {
     workspace_root().join(relative)
+}
+
+/// The workspace binary `name`, next to the running test's own directory
+/// (`cargo test --workspace` builds every binary of the workspace).
+pub fn binary(name: &str) -> PathBuf {
+    let exe = match std::env::current_exe() {
+        Ok(e) => e,
+        Err(e) => panic!("{e}"),
+    };
+    // target/<profile>/deps/<this test> → target/<profile>/<name>
+    let path = exe
+        .parent()
+        .and_then(Path::parent)
+        .map(|dir| dir.join(name))
+        .unwrap_or_default();
+    if !path.is_file() {
+        panic!(
+            "{} is missing: build the workspace's binaries first (cargo test --workspace does)",
+            path.display()
+        );
+    }
+    path
 }

@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 
 use amod_bus::Shutdown;
 use amod_city::{City, Scenario};
-use amod_tests::{workspace_file, workspace_root};
+use amod_tests::{binary, workspace_file, workspace_root};
 use serde_yaml::Value;
 use sim_driver::experiment::{Link, job_settings, run_embedded};
 use sim_driver::run::Policy;
@@ -148,27 +148,6 @@ fn host_path(service: &Service, arg: &str, scratch: &Path) -> String {
         }
     }
     arg.to_owned()
-}
-
-/// The workspace binary `name`, next to this test's own directory.
-fn binary(name: &str) -> PathBuf {
-    let exe = match std::env::current_exe() {
-        Ok(e) => e,
-        Err(e) => panic!("{e}"),
-    };
-    // target/<profile>/deps/<this test> → target/<profile>/<name>
-    let path = exe
-        .parent()
-        .and_then(Path::parent)
-        .map(|dir| dir.join(name))
-        .unwrap_or_default();
-    if !path.is_file() {
-        panic!(
-            "{} is missing: build the workspace's binaries first (cargo test --workspace does)",
-            path.display()
-        );
-    }
-    path
 }
 
 /// The scenario: the built-in city (five regions, like the compose file's

@@ -129,7 +129,7 @@ impl<S: Slot> Assembler<S> {
     pub fn next(&mut self, live: bool) -> Option<Next<S>> {
         let (seq, slot) = self.oldest()?;
         let complete = slot.is_complete();
-        if !complete && !(live && self.overtaken(seq)) {
+        if !(complete || (live && self.overtaken(seq))) {
             return None;
         }
         if let Some((&first, _)) = self.slots.first_key_value()

@@ -20,9 +20,9 @@ pub enum ClockError {
     /// A period or the speed is not a positive finite number.
     #[error("{what} must be a positive number (got {value})")]
     NotPositive {
-        /// Which.
+        /// The quantity refused.
         what: &'static str,
-        /// Given.
+        /// The value it was given.
         value: f64,
     },
     /// T_u is not a whole number of T_l.

@@ -16,10 +16,10 @@ mod assembler;
 mod clock;
 mod node;
 pub use assembler::{Assembler, Next, Refused, Slot};
-pub use node::{NodeArgs, NodeContext, node_main};
 pub use clock::{
     Clock, ClockArgs, ClockError, MAX_LAG_TICKS, MAX_SKEW_TICKS, OFF_CLOCK, WallClock, unix_now_s,
 };
+pub use node::{NodeArgs, NodeContext, node_main, on_known_nodes};
 
 /// A failure of the bus.
 #[derive(Debug, thiserror::Error)]

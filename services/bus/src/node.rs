@@ -85,3 +85,12 @@ where
         |_: &anyhow::Error| 1,
     )
 }
+
+/// Whether every vehicle of a snapshot stands on, and heads for, a node of
+/// `city` (a check that needs the city, so it is not `amod-proto`'s).
+pub fn on_known_nodes(city: &City, vehicles: &[amod_proto::v1::VehicleState]) -> bool {
+    let network = &city.network;
+    vehicles
+        .iter()
+        .all(|v| network.index_of(v.node).is_some() && network.index_of(v.next_node).is_some())
+}

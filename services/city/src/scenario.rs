@@ -69,7 +69,7 @@ pub struct Scenario {
     /// Passenger demand.
     pub demand: DemandConfig,
     /// The fleet.
-    pub fleet: FleetConfig,
+    pub fleet: FleetSection,
     /// The time frame of a run.
     pub time: TimeConfig,
     /// Matching of requests to vehicles.
@@ -88,7 +88,7 @@ impl Default for Scenario {
             network: NetworkConfig::default(),
             regions: RegionsConfig::default(),
             demand: DemandConfig::default(),
-            fleet: FleetConfig::default(),
+            fleet: FleetSection::default(),
             time: TimeConfig::default(),
             matching: MatchingConfig::default(),
             upper: UpperConfig::default(),
@@ -223,12 +223,12 @@ impl Default for DemandConfig {
 /// `[fleet]`.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct FleetConfig {
+pub struct FleetSection {
     /// Number of vehicles.
     pub vehicles: usize,
 }
 
-impl Default for FleetConfig {
+impl Default for FleetSection {
     fn default() -> Self {
         Self { vehicles: 300 }
     }

@@ -25,7 +25,9 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use amod_bus::{BusError, Clock, OFF_CLOCK, Publisher, Rejections, Session, Shutdown, Subscription, WallClock};
+use amod_bus::{
+    BusError, Clock, OFF_CLOCK, Publisher, Rejections, Session, Shutdown, Subscription, WallClock,
+};
 use amod_city::City;
 use amod_proto::keys::Role;
 use amod_proto::v1::{RegionVehicles, RequestEvents, Tick, TransferPlan};
@@ -89,7 +91,9 @@ pub enum NodeError {
         regions: usize,
     },
     /// r is not a positive number of seconds.
-    #[error("the coverage radius r (--radius, lower.radius_s) must be a positive number of seconds (got {0})")]
+    #[error(
+        "the coverage radius r (--radius, lower.radius_s) must be a positive number of seconds (got {0})"
+    )]
     BadRadius(f64),
 }
 
@@ -140,7 +144,8 @@ pub async fn run(
     let targets = Publisher::new(&session, keys.region_targets(region)).await?;
     let reports = Publisher::new(&session, keys.region_report(region)).await?;
     // Declared last: whoever sees the token can rely on the subscriptions.
-    let _token = amod_bus::declare_alive(&session, keys.alive(Role::Coverage, &region.to_string())).await?;
+    let _token =
+        amod_bus::declare_alive(&session, keys.alive(Role::Coverage, &region.to_string())).await?;
     tracing::info!(region, "region node up");
     loop {
         let outputs = tokio::select! {

@@ -15,7 +15,9 @@ use std::sync::Arc;
 use amod_bus::{Assembler, Next, Rejections, Slot};
 use amod_city::City;
 use amod_coverage_core::Coverage;
-use amod_proto::v1::{self, RegionReport, RegionVehicles, RequestEvents, TargetBatch, Tick, TransferPlan};
+use amod_proto::v1::{
+    self, RegionReport, RegionVehicles, RequestEvents, TargetBatch, Tick, TransferPlan,
+};
 
 use crate::plan::PlanInForce;
 use crate::{NodeConfig, NodeError, NodeStats};
@@ -80,6 +82,9 @@ pub struct RegionNode {
     retired: bool,
     /// Whether a tick has been counted yet.
     counting: bool,
+    /// The fleet never waits (the last tick said so): a lost message is
+    /// lost for good, and the node acts with what it has.
+    live: bool,
     pub(crate) rejections: Rejections,
     stats: NodeStats,
 }
@@ -118,6 +123,7 @@ impl RegionNode {
             plan: None,
             retired: false,
             counting: false,
+            live: false,
             rejections,
             stats: NodeStats::default(),
         })
@@ -156,6 +162,7 @@ impl RegionNode {
             // A late warm-up tick (live mode): nothing to do any more.
             return Vec::new();
         }
+        self.live = !tick.lockstep;
         match self.incoming.slot(tick.seq) {
             Ok(slot) => slot.tick = Some(tick),
             Err(_) => self.stats.stale += 1,
@@ -226,12 +233,7 @@ impl RegionNode {
     /// plans from them), then targets.
     fn drain(&mut self) -> Vec<Output> {
         let mut out = Vec::new();
-        let live = self
-            .incoming
-            .oldest()
-            .and_then(|(_, parts)| parts.tick.as_ref())
-            .is_some_and(|t| !t.lockstep);
-        while let Some(next) = self.incoming.next(live) {
+        while let Some(next) = self.incoming.next(self.live) {
             match next {
                 Next::Ready(seq, parts) => {
                     let (Some(tick), Some(snapshot), Some(events)) =
@@ -402,11 +404,8 @@ impl RegionNode {
         if snapshot.region != self.config.region {
             return Err("snapshot of another region");
         }
-        let network = &self.city.network;
-        for v in &snapshot.vehicles {
-            if network.index_of(v.node).is_none() || network.index_of(v.next_node).is_none() {
-                return Err("unknown node");
-            }
+        if !amod_bus::on_known_nodes(&self.city, &snapshot.vehicles) {
+            return Err("unknown node");
         }
         Ok(())
     }

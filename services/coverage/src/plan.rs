@@ -91,7 +91,8 @@ impl RegionNode {
             return Vec::new();
         }
         let region = self.region();
-        let mut rng = amod_city::rng::stream(tick.run_seed, &format!("theta/{region}/{}", tick.seq));
+        let mut rng =
+            amod_city::rng::stream(tick.run_seed, &format!("theta/{region}/{}", tick.seq));
         let mut commands = Vec::new();
         let mut fresh: Vec<&v1::VehicleState> = snapshot
             .vehicles

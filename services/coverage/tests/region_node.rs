@@ -202,8 +202,14 @@ fn an_upper_tick_waits_for_its_plan_and_carries_it_out() {
     assert_eq!(relocations.len(), 3, "floor(u^01) = 3 vehicles leave");
     for t in &relocations {
         let node = city.network.index_of(t.node).expect("a node of the city");
-        assert_eq!(city.partition.region_of[node as usize], 1, "heads for region 1");
-        assert!((1..=10).contains(&t.vehicle_id), "only empty vehicles leave");
+        assert_eq!(
+            city.partition.region_of[node as usize], 1,
+            "heads for region 1"
+        );
+        assert!(
+            (1..=10).contains(&t.vehicle_id),
+            "only empty vehicles leave"
+        );
     }
     // Nobody else is told to leave; the others get coverage targets.
     assert!(
@@ -254,7 +260,10 @@ fn a_partial_step_is_not_reported() {
     node.on_tick(tick(2, 0, false));
     node.on_events(events(&city, 2));
     let out = feed(&mut node, &city, tick(3, 0, false));
-    assert_eq!(batches(&out).iter().map(|b| b.tick_seq).collect::<Vec<_>>(), [3]);
+    assert_eq!(
+        batches(&out).iter().map(|b| b.tick_seq).collect::<Vec<_>>(),
+        [3]
+    );
     assert_eq!(node.stats().skipped, 1);
     let out = feed(&mut node, &city, tick(4, 1, false));
     assert!(reports(&out).is_empty(), "step 1 lost a tick's counts");
@@ -269,7 +278,10 @@ fn in_live_mode_a_lost_plan_is_given_up_and_a_late_one_takes_force() {
     let mut node = node(&city, true);
     feed(&mut node, &city, tick(1, 0, false));
     let out = feed(&mut node, &city, tick(2, 1, false));
-    assert!(batches(&out).is_empty(), "waits for the plan while nothing later is in");
+    assert!(
+        batches(&out).is_empty(),
+        "waits for the plan while nothing later is in"
+    );
     // Tick 3 is in: tick 2 is answered without the plan.
     let out = feed(&mut node, &city, tick(3, 0, false));
     let seqs: Vec<u64> = batches(&out).iter().map(|b| b.tick_seq).collect();

@@ -55,8 +55,11 @@ impl Args {
                 .context("--data FILE is required without --random")?;
             let data = CollectedData::read(path)?;
             let alpha = self.alpha.unwrap_or(upper.alpha);
-            let mut settings = DeepcSettings::for_city(&node.city, &data, alpha, self.window.clone())
-                .with_context(|| format!("cannot build the DeePC model from {}", path.display()))?;
+            let mut settings =
+                DeepcSettings::for_city(&node.city, &data, alpha, self.window.clone())
+                    .with_context(|| {
+                        format!("cannot build the DeePC model from {}", path.display())
+                    })?;
             if self.history_forecast {
                 settings.forecast = ForecastSource::History;
             } else if node.wall_clock.is_some() {

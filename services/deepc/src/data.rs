@@ -40,6 +40,18 @@ pub struct Step {
     pub e: Vec<f64>,
 }
 
+impl Step {
+    /// The step as a DeePC sample (`u`, `w^O`, `w^D`, `y`).
+    pub fn sample(&self) -> Sample {
+        Sample {
+            u: self.u.clone(),
+            w_o: self.w_o.clone(),
+            w_d: self.w_d.clone(),
+            y: self.y.clone(),
+        }
+    }
+}
+
 /// A whole collection.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CollectedData {
@@ -103,15 +115,7 @@ impl CollectedData {
 
     /// The steps as DeePC samples.
     pub fn samples(&self) -> Vec<Sample> {
-        self.steps
-            .iter()
-            .map(|s| Sample {
-                u: s.u.clone(),
-                w_o: s.w_o.clone(),
-                w_d: s.w_d.clone(),
-                y: s.y.clone(),
-            })
-            .collect()
+        self.steps.iter().map(Step::sample).collect()
     }
 
     /// Writes the file.

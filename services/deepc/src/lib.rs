@@ -23,8 +23,8 @@
 //! deepc mode the rolling window is also kept in a file, so that a restarted
 //! node resumes where it stopped.
 
-pub mod data;
 mod args;
+pub mod data;
 mod planner;
 mod solve;
 
@@ -45,7 +45,6 @@ use rand_distr::{Distribution, Exp1};
 use serde::{Deserialize, Serialize};
 
 use crate::data::{CollectedData, Step};
-
 
 /// Largest share of a region's empty vehicles sent away by a random plan.
 pub const RANDOM_MAX_LEAVING: f64 = 0.3;

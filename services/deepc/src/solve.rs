@@ -1,6 +1,6 @@
 //! Making one plan: random ratios (data collection) or the DeePC optimum.
 
-use amod_deepc_core::{Online, Sample};
+use amod_deepc_core::Online;
 use amod_proto::v1::{self, DemandForecast};
 
 use crate::DeepcSettings;
@@ -42,15 +42,7 @@ pub(crate) fn deepc_plan(
         return stay(v1::SolverStatus::Failed);
     }
     let online = Online {
-        past: past
-            .iter()
-            .map(|s| Sample {
-                u: s.u.clone(),
-                w_o: s.w_o.clone(),
-                w_d: s.w_d.clone(),
-                y: s.y.clone(),
-            })
-            .collect(),
+        past: past.iter().map(Step::sample).collect(),
         forecast: (0..settings.horizon)
             .map(|i| {
                 (
@@ -65,11 +57,11 @@ pub(crate) fn deepc_plan(
     let plan = settings.model.solve(&online, settings.time_limit_s);
     let solve_us = started.elapsed().as_micros() as u64;
     let status = match plan.status {
-        amod_deepc_core::Status::Solved => v1::SolverStatus::Solved,
-        amod_deepc_core::Status::AlmostSolved => v1::SolverStatus::AlmostSolved,
-        amod_deepc_core::Status::Infeasible => v1::SolverStatus::Infeasible,
-        amod_deepc_core::Status::TimeLimit => v1::SolverStatus::TimeLimit,
-        amod_deepc_core::Status::Failed => v1::SolverStatus::Failed,
+        amod_deepc_core::SolveStatus::Solved => v1::SolverStatus::Solved,
+        amod_deepc_core::SolveStatus::AlmostSolved => v1::SolverStatus::AlmostSolved,
+        amod_deepc_core::SolveStatus::Infeasible => v1::SolverStatus::Infeasible,
+        amod_deepc_core::SolveStatus::TimeLimit => v1::SolverStatus::TimeLimit,
+        amod_deepc_core::SolveStatus::Failed => v1::SolverStatus::Failed,
     };
     if !plan.status.is_usable() {
         let (theta, u, _, _) = stay(status);
@@ -77,4 +69,3 @@ pub(crate) fn deepc_plan(
     }
     (plan.ratios, plan.optimum[0].clone(), status, solve_us)
 }
-

@@ -131,5 +131,8 @@ fn a_resumed_planner_ignores_the_steps_it_already_took() {
     planner.on_tick(&tick(5, true));
     planner.on_report(Some(0), report(5, 0));
     let actions = planner.on_report(Some(1), report(5, 1));
-    assert_eq!(plans(&actions).iter().map(|p| p.step).collect::<Vec<_>>(), [6]);
+    assert_eq!(
+        plans(&actions).iter().map(|p| p.step).collect::<Vec<_>>(),
+        [6]
+    );
 }

@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use amod_bus::{Rejections, Shutdown, Subscription, ZenohArgs};
 use amod_deepc::data::Step;
-use amod_deepc::{DeepcSettings, PlannerConfig, PlannerMode, Window};
+use amod_deepc::{Action, DeepcSettings, Planner, PlannerConfig, PlannerMode, Window};
 use amod_deepc_core::{Dims, Model, Sample, Weights};
 use amod_proto::Keys;
 use amod_proto::v1::{DemandForecast, RegionReport, SolverStatus, Tick, TransferPlan};
@@ -50,19 +50,9 @@ fn steps(n: usize) -> Vec<Step> {
         .collect()
 }
 
-/// The plan the node publishes after a window saved at step 10 and the
-/// reports of step 11, the tick ending step 11 carrying `warmup`.
-async fn plan_after_resume(warmup: bool) -> (TransferPlan, Window, u64) {
-    let data = steps(300);
-    let samples: Vec<Sample> = data
-        .iter()
-        .map(|s| Sample {
-            u: s.u.clone(),
-            w_o: s.w_o.clone(),
-            w_d: s.w_d.clone(),
-            y: s.y.clone(),
-        })
-        .collect();
+/// DeePC settings (T_ini = 4, N = 3) with a model built from `data`.
+fn settings(data: &[Step], window_file: Option<std::path::PathBuf>) -> DeepcSettings {
+    let samples: Vec<Sample> = data.iter().map(Step::sample).collect();
     let dims = Dims {
         regions: R,
         t_ini: 4,
@@ -79,6 +69,20 @@ async fn plan_after_resume(warmup: bool) -> (TransferPlan, Window, u64) {
         Ok(m) => Arc::new(m),
         Err(e) => panic!("{e}"),
     };
+    DeepcSettings {
+        model,
+        t_ini: 4,
+        horizon: 3,
+        time_limit_s: 10.0,
+        window_file,
+        forecast: amod_deepc::ForecastSource::Published,
+    }
+}
+
+/// The plan the node publishes after a window saved at step 10 and the
+/// reports of step 11, the tick ending step 11 carrying `warmup`.
+async fn plan_after_resume(warmup: bool) -> (TransferPlan, Window, u64) {
+    let data = steps(300);
     let fleet = format!("resume-{}-{warmup}", std::process::id());
     let file =
         std::env::temp_dir().join(format!("amod-window-{}-{warmup}.json", std::process::id()));
@@ -111,14 +115,7 @@ async fn plan_after_resume(warmup: bool) -> (TransferPlan, Window, u64) {
         regions: R,
         scenario: "test".into(),
         step_s: 600.0,
-        mode: PlannerMode::Deepc(DeepcSettings {
-            model,
-            t_ini: 4,
-            horizon: 3,
-            time_limit_s: 10.0,
-            window_file: Some(file.clone()),
-            forecast: amod_deepc::ForecastSource::Published,
-        }),
+        mode: PlannerMode::Deepc(settings(&data, Some(file.clone()))),
         warmup_only: false,
         wall_clock: None,
     };
@@ -221,5 +218,80 @@ async fn during_a_warmup_a_deepc_node_plans_random_ratios_and_keeps_its_past() {
     let e = &steps(300)[104].e;
     for (k, u) in plan.optimum.iter().enumerate() {
         assert!((u - expected[k] * e[k / R]).abs() < 1e-9, "u[{k}] = {u}");
+    }
+}
+
+/// Without Zenoh: the planner in DeePC mode waits for the forecast of the
+/// next steps in lockstep; in live mode a forecast that never comes gives
+/// a failed plan (everybody stays) once a later step is whole.
+#[test]
+fn a_lost_forecast_gives_a_failed_plan_in_live_mode_only() {
+    let data = steps(300);
+    let config = |fleet: &str| PlannerConfig {
+        fleet: fleet.into(),
+        regions: R,
+        scenario: "test".into(),
+        step_s: 600.0,
+        mode: PlannerMode::Deepc(settings(&data, None)),
+        warmup_only: false,
+        wall_clock: None,
+    };
+    let report = |step: u64, region: u32| RegionReport {
+        step,
+        region,
+        empty_vehicles: 10,
+        requests_from: 5,
+        requests_to: 5,
+        answered: 4,
+    };
+    let tick = |step: u64, lockstep: bool| Tick {
+        seq: step * 20,
+        sim_time_ms: step * 600_000,
+        lower_due: true,
+        upper_due: true,
+        upper_step: step,
+        run_seed: 3,
+        lockstep,
+        warmup: false,
+    };
+    let plans = |actions: Vec<Action>| -> Vec<TransferPlan> {
+        actions
+            .into_iter()
+            .filter_map(|a| match a {
+                Action::Publish(p) => Some(p),
+                Action::SaveWindow(_) => None,
+            })
+            .collect()
+    };
+    let window = Window {
+        fleet: "unit".into(),
+        last_step: 10,
+        past: data[100..104].to_vec(),
+        next_u: Some((data[104].u.clone(), data[104].e.clone())),
+    };
+    for lockstep in [true, false] {
+        let mut planner = Planner::new(config("unit"), window.clone(), Rejections::default());
+        planner.on_tick(&tick(11, lockstep));
+        planner.on_report(Some(0), report(11, 0));
+        let out = plans(planner.on_report(Some(1), report(11, 1)));
+        assert!(out.is_empty(), "waits for the forecast of step 12");
+        // Step 12 comes whole; the forecast of step 12 never does.
+        planner.on_tick(&tick(12, lockstep));
+        planner.on_report(Some(0), report(12, 0));
+        let out = plans(planner.on_report(Some(1), report(12, 1)));
+        if lockstep {
+            assert!(out.is_empty(), "lockstep waits for the forecast");
+        } else {
+            assert_eq!(out.len(), 1, "live goes on without it");
+            assert_eq!(out[0].step, 12);
+            assert_eq!(out[0].status, SolverStatus::Failed as i32);
+            assert!(
+                out[0]
+                    .transfers
+                    .iter()
+                    .enumerate()
+                    .all(|(k, &t)| k / R == k % R || t == 0.0)
+            );
+        }
     }
 }

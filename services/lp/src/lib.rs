@@ -78,9 +78,13 @@ pub async fn run(
     let keys = Keys::new(&config.fleet)?;
     let rejections = Rejections::default();
     let mut node = LpNode::new(city, rejections.clone());
-    let mut clock =
-        amod_bus::Clock::new(&session, &keys.clock(), config.wall_clock, rejections.clone())
-            .await?;
+    let mut clock = amod_bus::Clock::new(
+        &session,
+        &keys.clock(),
+        config.wall_clock,
+        rejections.clone(),
+    )
+    .await?;
     let mut vehicles: Subscription<RegionVehicles> =
         Subscription::new(&session, &keys.all_region_vehicles(), rejections.clone()).await?;
     let mut requests: Subscription<RequestEvents> =

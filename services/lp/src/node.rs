@@ -41,6 +41,9 @@ pub struct LpNode {
     incoming: Assembler<TickParts>,
     /// Requests issued and not yet matched or cancelled: id → origin (dense).
     pending: BTreeMap<u64, u32>,
+    /// The fleet never waits (the last tick said so): a tick missing a part
+    /// is given up once a later one is whole.
+    live: bool,
     rejections: Rejections,
     stats: LpStats,
 }
@@ -53,6 +56,7 @@ impl LpNode {
             city,
             incoming: Assembler::new(),
             pending: BTreeMap::new(),
+            live: false,
             rejections,
             stats: LpStats::default(),
         }
@@ -79,6 +83,7 @@ impl LpNode {
     /// A tick from the clock.
     pub fn on_tick(&mut self, tick: Tick) -> Vec<TargetBatch> {
         let regions = self.regions;
+        self.live = !tick.lockstep;
         match self.incoming.slot(tick.seq) {
             Ok(slot) => {
                 slot.regions = regions;
@@ -131,11 +136,8 @@ impl LpNode {
         if key_region != Some(s.region) || s.region as usize >= self.regions {
             return Err("unknown region or key mismatch");
         }
-        let network = &self.city.network;
-        for v in &s.vehicles {
-            if network.index_of(v.node).is_none() || network.index_of(v.next_node).is_none() {
-                return Err("unknown node");
-            }
+        if !amod_bus::on_known_nodes(&self.city, &s.vehicles) {
+            return Err("unknown node");
         }
         Ok(())
     }
@@ -144,12 +146,7 @@ impl LpNode {
     /// up (live mode) or never seen still settle requests.
     fn drain(&mut self) -> Vec<TargetBatch> {
         let mut out = Vec::new();
-        let live = self
-            .incoming
-            .oldest()
-            .and_then(|(_, parts)| parts.tick.as_ref())
-            .is_some_and(|t| !t.lockstep);
-        while let Some(next) = self.incoming.next(live) {
+        while let Some(next) = self.incoming.next(self.live) {
             match next {
                 Next::Ready(seq, parts) => {
                     if let Some(events) = &parts.events {

@@ -8,8 +8,8 @@ use amod_bus::Rejections;
 use amod_city::{City, Scenario};
 use amod_lp::LpNode;
 use amod_proto::v1::{
-    RegionVehicles, RequestEvent, RequestEventKind, RequestEvents, TargetBatch, TargetReason,
-    Tick, VehicleState, VehicleStatus,
+    RegionVehicles, RequestEvent, RequestEventKind, RequestEvents, TargetBatch, TargetReason, Tick,
+    VehicleState, VehicleStatus,
 };
 
 fn city() -> Arc<City> {
@@ -58,7 +58,7 @@ fn snapshots(city: &City, seq: u64, vehicles: &[(u32, VehicleState)]) -> Vec<Reg
             vehicles: vehicles
                 .iter()
                 .filter(|(r, _)| *r == region)
-                .map(|(_, v)| v.clone())
+                .map(|(_, v)| *v)
                 .collect(),
         })
         .collect()
@@ -122,7 +122,13 @@ fn warm_up_ticks_are_not_answered_but_their_requests_count() {
     let city = city();
     let mut node = LpNode::new(city.clone(), Rejections::default());
     let vehicles = [vehicle(&city, 1, 10)];
-    let out = feed(&mut node, &city, tick(1, true, true), &vehicles, issued(&city, 1, 7, 20));
+    let out = feed(
+        &mut node,
+        &city,
+        tick(1, true, true),
+        &vehicles,
+        issued(&city, 1, 7, 20),
+    );
     assert!(out.is_empty(), "warm-up: silent");
     assert_eq!(node.pending(), 1);
     let none = RequestEvents {
@@ -176,7 +182,11 @@ fn lockstep_waits_for_a_partial_tick_and_live_gives_it_up_keeping_its_requests()
         if live {
             assert_eq!(out.iter().map(|b| b.tick_seq).collect::<Vec<_>>(), [2]);
             assert_eq!(node.stats().skipped, 1);
-            assert_eq!(out[0].targets[0].node, osm(&city, 30), "tick 1's request is known");
+            assert_eq!(
+                out[0].targets[0].node,
+                osm(&city, 30),
+                "tick 1's request is known"
+            );
         } else {
             assert!(out.is_empty(), "lockstep never skips a tick");
             assert_eq!(node.pending(), 0, "nothing read before tick 1 is whole");

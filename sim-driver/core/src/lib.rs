@@ -20,6 +20,6 @@ pub mod metrics;
 pub mod sim;
 pub mod vehicle;
 
-pub use metrics::{Metrics, Sample, Summary};
+pub use metrics::{Metrics, StateSample, Summary};
 pub use sim::{RequestEvent, RequestEventKind, SimParams, Simulator, TargetError};
 pub use vehicle::{Status, TargetReason, Vehicle};

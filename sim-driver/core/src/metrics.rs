@@ -135,7 +135,7 @@ pub struct Summary {
 
 /// One sample of the fleet's state.
 #[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Sample {
+pub struct StateSample {
     /// Simulation time, seconds since the start of the run.
     pub time_s: f64,
     /// Empty vehicles (idle or relocating) by region of the node they are at

@@ -110,13 +110,13 @@ pub enum FleetError {
         "region node {region} did not answer tick {tick} (sim time {sim_time_s} s) within {timeout:?}: nothing valid arrived on {key}"
     )]
     Silent {
-        /// The region.
+        /// The region whose node was silent.
         region: u32,
         /// The tick's sequence number.
         tick: u64,
         /// Its simulated time.
         sim_time_s: f64,
-        /// The wait.
+        /// How long the fleet waited.
         timeout: Duration,
         /// The key it should answer on.
         key: String,
@@ -130,7 +130,7 @@ pub enum FleetError {
         tick: u64,
         /// Its simulated time.
         sim_time_s: f64,
-        /// The wait.
+        /// How long the fleet waited.
         timeout: Duration,
         /// The key it should answer on.
         key: String,
@@ -140,7 +140,7 @@ pub enum FleetError {
     LpNotRunning {
         /// The liveliness key pattern.
         pattern: String,
-        /// The wait.
+        /// How long the fleet waited.
         timeout: Duration,
     },
     /// Expected nodes never declared their liveliness token.
@@ -152,7 +152,7 @@ pub enum FleetError {
         missing: Vec<u32>,
         /// The liveliness key pattern.
         pattern: String,
-        /// The wait.
+        /// How long the fleet waited.
         timeout: Duration,
     },
     /// Live mode without a published clock cannot be had.
@@ -165,7 +165,7 @@ pub enum FleetError {
     PlannerNotRunning {
         /// The liveliness key pattern.
         pattern: String,
-        /// The wait.
+        /// How long the fleet waited.
         timeout: Duration,
     },
     /// The expected region nodes repeat or name regions the city lacks.
@@ -177,6 +177,13 @@ pub enum FleetError {
         /// Where the run stopped.
         sim_time_s: f64,
     },
+}
+
+impl FleetError {
+    /// Whether the run stopped on a shutdown signal.
+    pub fn is_interrupted(&self) -> bool {
+        matches!(self, FleetError::Interrupted { .. })
+    }
 }
 
 /// Bus-side counters of a run.
@@ -207,4 +214,3 @@ pub struct FleetStats {
 
 /// A progress callback: simulated time and the end.
 pub type Progress<'a> = &'a mut (dyn FnMut(f64, f64) + Send);
-

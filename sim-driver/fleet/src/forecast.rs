@@ -98,4 +98,3 @@ pub fn noisy_forecast(sim: &Simulator, first: u64, snr_db: f64, seed: u64) -> v1
     }
     forecast_from_cells(sim, first, &cells)
 }
-

@@ -160,7 +160,8 @@ impl FleetLoop<'_> {
         if controlled && self.bus.first_window == u64::MAX {
             self.bus.first_window = tick.seq;
         }
-        self.region_answers(&tick, warmup, applied, shutdown).await?;
+        self.region_answers(&tick, warmup, applied, shutdown)
+            .await?;
         // The LP node answers every tick outside a collection warm-up.
         if config.expect_lp && !warmup {
             self.lp_answer(&tick, controlled, shutdown).await?;
@@ -274,7 +275,8 @@ impl FleetLoop<'_> {
                 Instant::now() + Duration::from_secs_f64(wait.max(0.0))
             }
             None => {
-                self.wall_start + Duration::from_secs_f64((self.sim.time_s() - self.sim_start) / speed)
+                self.wall_start
+                    + Duration::from_secs_f64((self.sim.time_s() - self.sim_start) / speed)
             }
         };
         tokio::select! {

@@ -51,13 +51,19 @@ pub(crate) async fn wait_for_nodes(
     let any = |alive: &[String]| !alive.is_empty();
     if config.expect_planner || config.collection_warmup {
         let pattern = keys.all_alive(Role::Deepc);
-        if wait_for(session, &pattern, timeout, shutdown, any).await?.is_some() {
+        if wait_for(session, &pattern, timeout, shutdown, any)
+            .await?
+            .is_some()
+        {
             return Err(FleetError::PlannerNotRunning { pattern, timeout });
         }
     }
     if config.expect_lp {
         let pattern = keys.all_alive(Role::Lp);
-        if wait_for(session, &pattern, timeout, shutdown, any).await?.is_some() {
+        if wait_for(session, &pattern, timeout, shutdown, any)
+            .await?
+            .is_some()
+        {
             return Err(FleetError::LpNotRunning { pattern, timeout });
         }
     }
@@ -77,7 +83,11 @@ pub(crate) async fn wait_for_nodes(
             .collect()
     };
     let pattern = keys.all_alive(Role::Coverage);
-    match wait_for(session, &pattern, timeout, shutdown, |alive| missing(alive).is_empty()).await? {
+    match wait_for(session, &pattern, timeout, shutdown, |alive| {
+        missing(alive).is_empty()
+    })
+    .await?
+    {
         None => Ok(()),
         Some(alive) => Err(FleetError::NotRunning {
             missing: missing(&alive),

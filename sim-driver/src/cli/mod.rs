@@ -19,7 +19,6 @@ use clap::{Parser, Subcommand};
 use sim_driver::experiment::ExperimentError;
 use sim_driver::fleet::FleetError;
 use sim_driver::launch::LaunchError;
-use sim_driver::run::RunError;
 
 /// The amod fleet simulator: autonomous mobility-on-demand with hierarchical
 /// vehicle repositioning (DeePC between regions, coverage control inside them).
@@ -181,15 +180,16 @@ fn progress_printer(label: String) -> impl FnMut(f64, f64) + Send {
 /// Whether a run stopped on SIGINT/SIGTERM (exit code 130).
 fn interrupted(error: &anyhow::Error) -> bool {
     use sim_driver::sweep::SweepError;
-    let run = |e: &RunError| matches!(e, RunError::Fleet(FleetError::Interrupted { .. }));
-    let launch = |e: &LaunchError| matches!(e, LaunchError::Run(r) if run(r));
-    let experiment = |e: &ExperimentError| matches!(e, ExperimentError::Run(l) if launch(l));
-    error.downcast_ref::<RunError>().is_some_and(run)
-        || error.downcast_ref::<LaunchError>().is_some_and(launch)
+    error
+        .downcast_ref::<FleetError>()
+        .is_some_and(FleetError::is_interrupted)
+        || error
+            .downcast_ref::<LaunchError>()
+            .is_some_and(LaunchError::is_interrupted)
         || error
             .downcast_ref::<ExperimentError>()
-            .is_some_and(experiment)
+            .is_some_and(ExperimentError::is_interrupted)
         || error
             .downcast_ref::<SweepError>()
-            .is_some_and(|e| matches!(e, SweepError::Run(x) if experiment(x)))
+            .is_some_and(SweepError::is_interrupted)
 }

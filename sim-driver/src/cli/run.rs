@@ -151,18 +151,17 @@ pub async fn run(args: &RunArgs) -> anyhow::Result<()> {
     let (trigger, shutdown) = Shutdown::new();
     amod_bus::trigger_on_signals(trigger);
     // DeePC needs collected data: cached, or collected first.
-    let deepc =
-        if matches!(args.policy, Policy::Upper | Policy::UpperLower) && !args.zenoh.is_external() {
-            let data = args.scenario.deepc_data(&city, &shutdown).await?;
-            let alpha = args.alpha.unwrap_or(city.scenario.upper.alpha);
-            let mut settings = sim_driver::collect::deepc_settings(&city, &data, alpha)?;
-            if args.forecast == ForecastChoice::History {
-                settings.forecast = amod_deepc::ForecastSource::History;
-            }
-            Some(settings)
-        } else {
-            None
-        };
+    let deepc = if args.policy.uses_deepc() && !args.zenoh.is_external() {
+        let data = args.scenario.deepc_data(&city, &shutdown).await?;
+        let alpha = args.alpha.unwrap_or(city.scenario.upper.alpha);
+        let mut settings = sim_driver::collect::deepc_settings(&city, &data, alpha)?;
+        if args.forecast == ForecastChoice::History {
+            settings.forecast = amod_deepc::ForecastSource::History;
+        }
+        Some(settings)
+    } else {
+        None
+    };
     let session = args.zenoh.open().await?;
     let mut progress =
         progress_printer(format!("{} seed {}", settings.policy.name(), settings.seed));

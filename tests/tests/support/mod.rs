@@ -16,27 +16,7 @@ use sim_driver::run::{Policy, RunReport, RunSettings};
 
 const SCENARIO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/builtin.toml");
 
-/// The workspace binary `name`, next to this test's own directory
-/// (`cargo test --workspace` builds every binary of the workspace).
-pub fn binary(name: &str) -> PathBuf {
-    let exe = match std::env::current_exe() {
-        Ok(e) => e,
-        Err(e) => panic!("{e}"),
-    };
-    // target/<profile>/deps/<this test> → target/<profile>/<name>
-    let path = exe
-        .parent()
-        .and_then(Path::parent)
-        .map(|dir| dir.join(name))
-        .unwrap_or_default();
-    if !path.is_file() {
-        panic!(
-            "{} is missing: build the workspace's binaries first (cargo test --workspace does)",
-            path.display()
-        );
-    }
-    path
-}
+pub use amod_tests::binary;
 
 /// A short built-in scenario written to a scratch file named after `tag`
 /// (the processes read it too).

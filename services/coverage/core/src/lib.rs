@@ -37,7 +37,7 @@ pub struct Generator {
 
 /// The r-limited partition of a region.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Partition {
+pub struct Cells {
     /// For every node of the region (in the order given), the index into the
     /// generators of its owner, or [`UNOWNED`].
     pub owner: Vec<u32>,
@@ -75,7 +75,7 @@ impl Coverage {
         generators: &[Generator],
         region_nodes: &[u32],
         r_s: f64,
-    ) -> Partition {
+    ) -> Cells {
         for &v in &self.touched {
             self.best[v as usize] = (f64::INFINITY, UNOWNED);
             self.done[v as usize] = false;
@@ -123,7 +123,7 @@ impl Coverage {
                 (g, t)
             })
             .unzip();
-        Partition { owner, time_s }
+        Cells { owner, time_s }
     }
 }
 

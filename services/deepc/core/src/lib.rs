@@ -49,7 +49,7 @@ mod solve;
 
 pub use hankel::{DEPENDENT_TOLERANCE, hankel, input_hankel, rank};
 pub use model::Model;
-pub use plan::{Online, Plan, Status, ratios};
+pub use plan::{Online, Plan, SolveStatus, ratios};
 
 /// Why a model cannot be built.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

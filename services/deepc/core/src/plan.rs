@@ -17,7 +17,7 @@ pub struct Online {
 
 /// How a solve ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Status {
+pub enum SolveStatus {
     /// Optimal.
     Solved,
     /// Optimal to reduced accuracy.
@@ -30,10 +30,10 @@ pub enum Status {
     Failed,
 }
 
-impl Status {
+impl SolveStatus {
     /// Whether the plan may be applied.
     pub fn is_usable(self) -> bool {
-        matches!(self, Status::Solved | Status::AlmostSolved)
+        matches!(self, SolveStatus::Solved | SolveStatus::AlmostSolved)
     }
 }
 
@@ -41,7 +41,7 @@ impl Status {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Plan {
     /// How it ended; when not usable, every vehicle stays.
-    pub status: Status,
+    pub status: SolveStatus,
     /// u*_k for every step of the horizon (R × R each).
     pub optimum: Vec<Vec<f64>>,
     /// floor(u*_k) of the first step, R × R.
@@ -58,7 +58,7 @@ pub struct Plan {
 
 impl Plan {
     /// A plan that keeps every vehicle where it is.
-    pub fn stay(regions: usize, status: Status) -> Self {
+    pub fn stay(regions: usize, status: SolveStatus) -> Self {
         let identity = (0..regions * regions)
             .map(|k| if k / regions == k % regions { 1.0 } else { 0.0 })
             .collect();

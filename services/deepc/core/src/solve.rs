@@ -12,7 +12,7 @@ use clarabel::solver::{
     SolverStatus as ClarabelStatus, SupportedConeT,
 };
 
-use crate::{Model, Online, Plan, Status, ratios};
+use crate::{Model, Online, Plan, SolveStatus, ratios};
 
 /// The dual QP of one step, `min ½ νᵀ K D⁻¹ Kᵀ ν + linearᵀ ν` with
 /// `ν = (μ, λ)`, `λ ≥ 0`, and the linear term of the primal in z that the
@@ -29,7 +29,7 @@ struct DualQp {
 /// What Clarabel found for the dual QP.
 struct DualSolution {
     /// How it ended (usable).
-    status: Status,
+    status: SolveStatus,
     /// The multipliers ν.
     nu: Vec<f64>,
     /// The dual objective at ν.
@@ -42,10 +42,10 @@ impl Model {
     pub fn solve(&self, online: &Online, time_limit_s: f64) -> Plan {
         let r = self.dims.regions;
         let Some((b, y_ini)) = self.known_values(online) else {
-            return Plan::stay(r, Status::Failed);
+            return Plan::stay(r, SolveStatus::Failed);
         };
         let Some(ck) = self.known_coordinates(&b) else {
-            return Plan::stay(r, Status::Infeasible);
+            return Plan::stay(r, SolveStatus::Infeasible);
         };
         let (q, constant) = self.objective(&ck, &y_ini);
         let (rhs, equalities) = self.constraint_rhs(&ck, &online.empty);
@@ -234,7 +234,7 @@ impl Model {
         dual: &DualQp,
         equalities: usize,
         time_limit_s: f64,
-    ) -> Result<DualSolution, Status> {
+    ) -> Result<DualSolution, SolveStatus> {
         let n_c = dual.linear.len();
         let cones: Vec<SupportedConeT<f64>> = vec![NonnegativeConeT(n_c - equalities)];
         let Ok(settings) = DefaultSettingsBuilder::default()
@@ -242,7 +242,7 @@ impl Model {
             .time_limit(time_limit_s)
             .build()
         else {
-            return Err(Status::Failed);
+            return Err(SolveStatus::Failed);
         };
         let zeros = vec![0.0; n_c - equalities];
         let Ok(mut solver) = DefaultSolver::new(
@@ -253,19 +253,19 @@ impl Model {
             &cones,
             settings,
         ) else {
-            return Err(Status::Failed);
+            return Err(SolveStatus::Failed);
         };
         solver.solve();
         let status = match solver.solution.status {
-            ClarabelStatus::Solved => Status::Solved,
-            ClarabelStatus::AlmostSolved => Status::AlmostSolved,
+            ClarabelStatus::Solved => SolveStatus::Solved,
+            ClarabelStatus::AlmostSolved => SolveStatus::AlmostSolved,
             // An unbounded dual is an infeasible primal.
             ClarabelStatus::PrimalInfeasible
             | ClarabelStatus::DualInfeasible
             | ClarabelStatus::AlmostPrimalInfeasible
-            | ClarabelStatus::AlmostDualInfeasible => Status::Infeasible,
-            ClarabelStatus::MaxTime => Status::TimeLimit,
-            _ => Status::Failed,
+            | ClarabelStatus::AlmostDualInfeasible => SolveStatus::Infeasible,
+            ClarabelStatus::MaxTime => SolveStatus::TimeLimit,
+            _ => SolveStatus::Failed,
         };
         if !status.is_usable() {
             return Err(status);
@@ -309,7 +309,7 @@ impl Model {
     /// (clipped at 0 against rounding), its `objective`, the floored
     /// transfers of the first step and the ratios. A failed plan when the
     /// numbers are not finite.
-    fn plan(&self, ck: &[f64], cf: &[f64], status: Status, objective: f64) -> Plan {
+    fn plan(&self, ck: &[f64], cf: &[f64], status: SolveStatus, objective: f64) -> Plan {
         let d = self.dims;
         let r = d.regions;
         let m = d.m();
@@ -332,7 +332,7 @@ impl Model {
             })
             .collect();
         if !objective.is_finite() || optimum.iter().flatten().any(|x| !x.is_finite()) {
-            return Plan::stay(r, Status::Failed);
+            return Plan::stay(r, SolveStatus::Failed);
         }
         let transfers = optimum[0].iter().map(|x| (x + 1e-9).floor()).collect();
         let ratios = ratios(&optimum, r);

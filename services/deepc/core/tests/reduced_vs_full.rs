@@ -7,7 +7,7 @@ mod full_problem;
 #[allow(dead_code)]
 mod synthetic;
 
-use amod_deepc_core::{Dims, Model, Sample, Status, Weights};
+use amod_deepc_core::{Dims, Model, Sample, SolveStatus, Weights};
 use clarabel::solver::SolverStatus;
 use full_problem::full_objective;
 use rand::{Rng, SeedableRng};
@@ -73,7 +73,7 @@ fn reduced_solve_matches_the_full_problem() {
         for at in [50, 120, 250] {
             let on = synthetic::online_at(&data, at, d);
             let plan = model.solve(&on, 10.0);
-            assert_eq!(plan.status, Status::Solved, "seed {seed} at {at}");
+            assert_eq!(plan.status, SolveStatus::Solved, "seed {seed} at {at}");
             let (status, full) = full_objective(&data, d, &weights(), &on);
             assert_eq!(status, SolverStatus::Solved);
             let rel = (plan.objective - full).abs() / full.abs().max(1.0);
@@ -117,16 +117,16 @@ fn infeasible_and_degenerate_inputs_give_failed_plans() {
     let mut on = synthetic::online_at(&data, 60, d);
     on.empty = vec![-5.0, 3.0];
     let plan = model.solve(&on, 10.0);
-    assert_eq!(plan.status, Status::Infeasible);
+    assert_eq!(plan.status, SolveStatus::Infeasible);
     assert_eq!(plan.transfers, vec![0.0; 4]);
     assert_eq!(plan.ratios, vec![1.0, 0.0, 0.0, 1.0]);
     // A NaN in the inputs, or the wrong sizes.
     let mut on = synthetic::online_at(&data, 60, d);
     on.past[1].y[0] = f64::NAN;
-    assert_eq!(model.solve(&on, 10.0).status, Status::Failed);
+    assert_eq!(model.solve(&on, 10.0).status, SolveStatus::Failed);
     let mut on = synthetic::online_at(&data, 60, d);
     on.forecast.pop();
-    assert_eq!(model.solve(&on, 10.0).status, Status::Failed);
+    assert_eq!(model.solve(&on, 10.0).status, SolveStatus::Failed);
     // Degenerate data: all zeros. The model builds (rank 0) and any
     // non-zero past is inconsistent with it.
     let zeros: Vec<Sample> = data

@@ -17,7 +17,7 @@ use amod_city::City;
 use amod_city::demand::Request;
 use rand::Rng;
 
-use crate::metrics::{Metrics, Sample};
+use crate::metrics::{Metrics, StateSample};
 use crate::vehicle::{Status, Vehicle};
 
 pub use commands::TargetError;
@@ -52,7 +52,7 @@ pub struct Simulator {
     buckets_version: u64,
     events: Vec<RequestEvent>,
     metrics: Metrics,
-    samples: Vec<Sample>,
+    samples: Vec<StateSample>,
     /// When to keep a copy of the whole fleet (for pictures), and the copy.
     snapshot_at_s: f64,
     snapshot: Option<(f64, Vec<Vehicle>)>,
@@ -166,7 +166,7 @@ impl Simulator {
     }
 
     /// The fleet-state samples so far.
-    pub fn samples(&self) -> &[Sample] {
+    pub fn samples(&self) -> &[StateSample] {
         &self.samples
     }
 
@@ -239,7 +239,7 @@ impl Simulator {
     /// Records the fleet-state sample due now, and the snapshot of the
     /// whole fleet when it is due too.
     fn record_sample(&mut self) {
-        let mut sample = Sample {
+        let mut sample = StateSample {
             time_s: self.next_sample_s,
             empty_by_region: vec![0; self.city.partition.count()],
             idle: 0,
