@@ -98,7 +98,7 @@ fn gather(snapshot: &RegionVehicles) -> Vec<v1::Target> {
     snapshot
         .vehicles
         .iter()
-        .filter(|v| v.status == v1::VehicleStatus::Idle as i32)
+        .filter(|v| v.is_idle())
         .map(|v| v1::Target {
             vehicle_id: v.id,
             node: anchor.next_node,

@@ -74,7 +74,7 @@ impl Metrics {
     pub fn spend(&mut self, status: Status, seconds: f64, metres: f64) {
         let (time, distance) = match status {
             Status::Idle => (&mut self.idle_s, None),
-            Status::Relocating(TargetReason::Transfer) => {
+            Status::Relocating(TargetReason::Relocate) => {
                 (&mut self.transfer_s, Some(&mut self.transfer_m))
             }
             Status::Relocating(TargetReason::Coverage) => {

@@ -10,7 +10,7 @@ pub const NO_NODE: u32 = u32::MAX;
 #[serde(rename_all = "snake_case")]
 pub enum TargetReason {
     /// Inter-region transfer of the upper layer's plan.
-    Transfer,
+    Relocate,
     /// Intra-region coverage (centroid of the vehicle's cell).
     Coverage,
     /// LP baseline assignment.

@@ -35,7 +35,7 @@ pub fn event_kind(k: RequestEventKind) -> v1::RequestEventKind {
 /// the simulator does not know.
 pub fn target_reason(reason: i32) -> Result<Option<TargetReason>, &'static str> {
     match v1::TargetReason::try_from(reason) {
-        Ok(v1::TargetReason::Relocate) => Ok(Some(TargetReason::Transfer)),
+        Ok(v1::TargetReason::Relocate) => Ok(Some(TargetReason::Relocate)),
         Ok(v1::TargetReason::Coverage) => Ok(Some(TargetReason::Coverage)),
         Ok(v1::TargetReason::Lp) => Ok(Some(TargetReason::Lp)),
         Ok(v1::TargetReason::Stay) => Ok(None),
@@ -152,7 +152,7 @@ mod tests {
             v1::VehicleStatus::Idle
         );
         assert_eq!(
-            status(Status::Relocating(TargetReason::Transfer)),
+            status(Status::Relocating(TargetReason::Relocate)),
             v1::VehicleStatus::Relocating
         );
         assert_eq!(
@@ -167,7 +167,7 @@ mod tests {
     fn wire_reasons_map_to_the_simulator_and_back() {
         assert_eq!(
             target_reason(v1::TargetReason::Relocate as i32),
-            Ok(Some(TargetReason::Transfer))
+            Ok(Some(TargetReason::Relocate))
         );
         assert_eq!(target_reason(v1::TargetReason::Stay as i32), Ok(None));
         assert!(target_reason(99).is_err());

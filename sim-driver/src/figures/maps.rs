@@ -133,7 +133,7 @@ pub(super) fn snapshot_map(
             |s| {
                 matches!(
                     s,
-                    Status::Relocating(TargetReason::Transfer | TargetReason::Lp)
+                    Status::Relocating(TargetReason::Relocate | TargetReason::Lp)
                 )
             },
         ),

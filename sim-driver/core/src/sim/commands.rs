@@ -57,8 +57,8 @@ impl Simulator {
                 v.destination = NO_NODE;
             }
             Some(reason) => {
-                if reason == TargetReason::Transfer
-                    && v.status != Status::Relocating(TargetReason::Transfer)
+                if reason == TargetReason::Relocate
+                    && v.status != Status::Relocating(TargetReason::Relocate)
                 {
                     self.transfer_from[vehicle] = region;
                 }

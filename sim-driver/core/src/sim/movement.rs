@@ -70,7 +70,7 @@ impl Simulator {
         let status = self.vehicles[i].status;
         match status {
             Status::Relocating(reason) => {
-                if reason == TargetReason::Transfer && self.params.in_window(clock) {
+                if reason == TargetReason::Relocate && self.params.in_window(clock) {
                     let to = self.region_of_node(self.vehicles[i].at);
                     self.metrics.relocations[self.transfer_from[i] as usize][to] += 1;
                 }
