@@ -93,10 +93,10 @@ pub const METRICS: [(&str, &str); 4] = [
 /// The four Table metrics of a report, in [`METRICS`] order.
 pub fn metrics(report: &RunReport) -> [f64; 4] {
     [
-        100.0 * report.answer_rate,
-        report.mean_wait_s,
-        report.rebalancing_km,
-        100.0 * report.vur,
+        100.0 * report.summary.answer_rate,
+        report.summary.mean_wait_s,
+        report.summary.rebalancing_km,
+        100.0 * report.summary.vur,
     ]
 }
 
@@ -472,9 +472,9 @@ pub fn write_tables(
             m[1],
             m[2],
             m[3],
-            100.0 * o.report.serving_share,
-            o.report.requests,
-            o.report.answered
+            100.0 * o.report.summary.serving_share,
+            o.report.summary.requests,
+            o.report.summary.answered
         );
     }
     let vehicles_of = |row: usize| {

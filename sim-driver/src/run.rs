@@ -180,24 +180,12 @@ pub struct RunReport {
     pub vehicles: usize,
     /// What controlled the warm-up.
     pub warmup: Warmup,
-    /// Requests issued in the window.
-    pub requests: u64,
-    /// Of them, matched.
-    pub answered: u64,
-    /// Of them, cancelled.
-    pub cancelled: u64,
-    /// answered / requests.
-    pub answer_rate: f64,
-    /// Mean issue → pickup time of answered requests, seconds.
-    pub mean_wait_s: f64,
-    /// Empty km driven under commands in the window.
-    pub rebalancing_km: f64,
-    /// serving / (serving + idle): see docs/simulator.md.
-    pub vur: f64,
-    /// serving / all vehicle time.
-    pub serving_share: f64,
-    /// Cancellations by origin region.
-    pub cancelled_by_region: Vec<u64>,
+    /// The headline figures of the window (their keys stand at this level
+    /// in the JSON: `requests`, `answered`, `cancelled`, `answer_rate`,
+    /// `mean_wait_s`, `rebalancing_km`, `vur`, `serving_share`,
+    /// `cancelled_by_region`).
+    #[serde(flatten)]
+    pub summary: amod_sim_core::Summary,
     /// Requests issued in the window by origin region.
     pub requests_by_region: Vec<u64>,
     /// Inter-region relocations carried out (R × R).
@@ -308,15 +296,7 @@ pub fn report(
         seed: settings.seed,
         vehicles: settings.vehicles,
         warmup: settings.warmup,
-        requests: summary.requests,
-        answered: summary.answered,
-        cancelled: summary.cancelled,
-        answer_rate: summary.answer_rate,
-        mean_wait_s: summary.mean_wait_s,
-        rebalancing_km: summary.rebalancing_km,
-        vur: summary.vur,
-        serving_share: summary.serving_share,
-        cancelled_by_region: summary.cancelled_by_region,
+        summary,
         requests_by_region: sim.metrics().requests_by_region.clone(),
         relocations: sim.metrics().relocations.clone(),
         offered_load,

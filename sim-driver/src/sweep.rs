@@ -226,11 +226,11 @@ pub async fn alpha(
             csv,
             "{},{seed},{:.4},{:.3},{cost:.3},{:.3}",
             alphas[i],
-            100.0 * r.answer_rate,
-            r.mean_wait_s,
-            r.rebalancing_km
+            100.0 * r.summary.answer_rate,
+            r.summary.mean_wait_s,
+            r.summary.rebalancing_km
         );
-        rates[i].push(100.0 * r.answer_rate);
+        rates[i].push(100.0 * r.summary.answer_rate);
         costs[i].push(cost);
     }
     write(&dir.join("sweep_alpha.csv"), &csv)?;
@@ -309,7 +309,7 @@ pub async fn noise(
     }
     let results = batch(city, jobs, labels, parallel, shutdown, on_done).await?;
     let n = snrs_db.len() * seeds.len();
-    let rate = |r: &JobResult| 100.0 * r.report.answer_rate;
+    let rate = |r: &JobResult| 100.0 * r.report.summary.answer_rate;
     let mut csv = String::from("forecast,snr_db,seed,answer_rate_pct,mean_wait_s\n");
     for (k, r) in results.iter().enumerate() {
         let seed = seeds[k % seeds.len()];
@@ -324,7 +324,7 @@ pub async fn noise(
             csv,
             "{kind},{snr},{seed},{:.4},{:.3}",
             rate(r),
-            r.report.mean_wait_s
+            r.report.summary.mean_wait_s
         );
     }
     write(&dir.join("sweep_noise.csv"), &csv)?;
@@ -437,9 +437,9 @@ pub async fn lambda(
             let _ = writeln!(
                 csv,
                 "{g},{y},{seed},{:.4},{:.3},{:.3}",
-                100.0 * r.report.answer_rate,
-                r.report.mean_wait_s,
-                r.report.rebalancing_km
+                100.0 * r.report.summary.answer_rate,
+                r.report.summary.mean_wait_s,
+                r.report.summary.rebalancing_km
             );
         }
         let mean = |f: &dyn Fn(&RunReport) -> f64| {
@@ -451,9 +451,9 @@ pub async fn lambda(
         let _ = write!(
             md,
             " {:.2} / {:.1} / {:.0} |",
-            mean(&|r| 100.0 * r.answer_rate),
-            mean(&|r| r.mean_wait_s),
-            mean(&|r| r.rebalancing_km)
+            mean(&|r| 100.0 * r.summary.answer_rate),
+            mean(&|r| r.summary.mean_wait_s),
+            mean(&|r| r.summary.rebalancing_km)
         );
         if p % lambda_y.len() == lambda_y.len() - 1 {
             md.push('\n');

@@ -12,10 +12,7 @@ fn amod_sim(args: &[&str]) -> Output {
         .env("RUST_BACKTRACE", "1")
         .env_remove("AMOD_DATA_DIR")
         .output();
-    match output {
-        Ok(output) => output,
-        Err(e) => panic!("cannot run amod-sim: {e}"),
-    }
+    output.unwrap_or_else(|e| panic!("cannot run amod-sim: {e}"))
 }
 
 fn scenario(name: &str) -> String {
@@ -75,10 +72,8 @@ fn builtin_city_has_the_paper_size_shares_and_load() {
         "{}",
         String::from_utf8_lossy(&output.stderr)
     );
-    let json: serde_json::Value = match serde_json::from_slice(&output.stdout) {
-        Ok(json) => json,
-        Err(e) => panic!("stdout is not JSON: {e}"),
-    };
+    let json: serde_json::Value = serde_json::from_slice(&output.stdout)
+        .unwrap_or_else(|e| panic!("stdout is not JSON: {e}"));
     let nodes = number(&json, "nodes");
     assert!((1700.0..=2100.0).contains(&nodes), "{nodes} nodes");
     let paper_o = [0.06, 0.35, 0.22, 0.29, 0.08];

@@ -44,10 +44,7 @@ pub fn workspace_file(relative: &str) -> PathBuf {
 /// The workspace binary `name`, next to the running test's own directory
 /// (`cargo test --workspace` builds every binary of the workspace).
 pub fn binary(name: &str) -> PathBuf {
-    let exe = match std::env::current_exe() {
-        Ok(e) => e,
-        Err(e) => panic!("{e}"),
-    };
+    let exe = std::env::current_exe().unwrap_or_else(|e| panic!("{e}"));
     // target/<profile>/deps/<this test> → target/<profile>/<name>
     let path = exe
         .parent()

@@ -10,10 +10,8 @@ use amod_deepc_core::{Dims, Model, Weights};
 use amod_tests::workspace_file;
 
 async fn collect(steps: usize, seed: u64) -> amod_deepc::data::CollectedData {
-    let mut scenario = match Scenario::read(&workspace_file("scenarios/builtin.toml")) {
-        Ok(s) => s,
-        Err(e) => panic!("{e}"),
-    };
+    let mut scenario =
+        Scenario::read(&workspace_file("scenarios/builtin.toml")).unwrap_or_else(|e| panic!("{e}"));
     sim_driver::collect::frame(&mut scenario, steps);
     let city = match City::load(&scenario, None) {
         Ok(c) => Arc::new(c),
@@ -70,9 +68,6 @@ async fn collected_data_means_what_the_controller_will_use() {
         lambda_g: 1000.0,
         lambda_y: 0.01,
     };
-    let model = match Model::new(&data.samples(), dims, weights) {
-        Ok(m) => m,
-        Err(e) => panic!("{e}"),
-    };
+    let model = Model::new(&data.samples(), dims, weights).unwrap_or_else(|e| panic!("{e}"));
     assert!(model.rank() > 0);
 }

@@ -24,7 +24,10 @@ async fn separate_processes_give_the_embedded_metrics() {
                 .collect()
         })
         .await;
-    assert!(embedded.rebalancing_km > 0.0, "coverage moved no vehicle");
+    assert!(
+        embedded.summary.rebalancing_km > 0.0,
+        "coverage moved no vehicle"
+    );
     assert_eq!(embedded.rejected_messages, 0);
     assert_eq!(
         support::deterministic(&embedded),

@@ -154,20 +154,15 @@ fn host_path(service: &Service, arg: &str, scratch: &Path) -> String {
 /// five region nodes) with test-size DeePC data (T_d = 400, enough for
 /// plans that move vehicles) and a one-hour window.
 fn short_scenario(path: &Path) -> Scenario {
-    let text = match std::fs::read_to_string(workspace_file("scenarios/builtin.toml")) {
-        Ok(t) => t,
-        Err(e) => panic!("{e}"),
-    };
+    let text = std::fs::read_to_string(workspace_file("scenarios/builtin.toml"))
+        .unwrap_or_else(|e| panic!("{e}"));
     let text = format!(
         "{text}\n[time]\nwarmup_s = 1800.0\nwindow_s = 3600.0\n\n[upper]\nt_d = 400\nt_ini = 3\nhorizon = 2\n"
     );
     if let Err(e) = std::fs::write(path, &text) {
         panic!("{}: {e}", path.display());
     }
-    match Scenario::read(path) {
-        Ok(s) => s,
-        Err(e) => panic!("{e}"),
-    }
+    Scenario::read(path).unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// Removes the scratch folder when the test ends, whatever happens.
@@ -221,10 +216,8 @@ fn deterministic(mut json: serde_json::Value) -> serde_json::Value {
 }
 
 fn zenoh_version_in_lockfile() -> String {
-    let lock = match std::fs::read_to_string(workspace_file("Cargo.lock")) {
-        Ok(t) => t,
-        Err(e) => panic!("{e}"),
-    };
+    let lock =
+        std::fs::read_to_string(workspace_file("Cargo.lock")).unwrap_or_else(|e| panic!("{e}"));
     lock.split("[[package]]")
         .find(|p| p.contains("\nname = \"zenoh\"\n"))
         .and_then(|p| p.lines().find_map(|l| l.strip_prefix("version = ")))
@@ -284,22 +277,16 @@ async fn the_compose_services_run_as_processes_give_the_embedded_metrics() {
         other => fail(&format!("router command {other:?} is not [-c, FILE]")),
     };
     let router_config = host_path(router, &config_arg, &scratch);
-    let mut config = match zenoh::Config::from_file(&router_config) {
-        Ok(c) => c,
-        Err(e) => panic!("{router_config}: {e}"),
-    };
-    let port = match amod_bus::free_local_port() {
-        Ok(p) => p,
-        Err(e) => panic!("{e}"),
-    };
+    let mut config =
+        zenoh::Config::from_file(&router_config).unwrap_or_else(|e| panic!("{router_config}: {e}"));
+    let port = amod_bus::free_local_port().unwrap_or_else(|e| panic!("{e}"));
     let endpoint = format!("tcp/127.0.0.1:{port}");
     if let Err(e) = config.insert_json5("listen/endpoints", &format!("[\"{endpoint}\"]")) {
         panic!("{e}");
     }
-    let router_session = match amod_bus::open(config).await {
-        Ok(s) => s,
-        Err(e) => panic!("opening the router: {e}"),
-    };
+    let router_session = amod_bus::open(config)
+        .await
+        .unwrap_or_else(|e| panic!("opening the router: {e}"));
 
     // Every other service: its command with host paths, reaching the router
     // here (`--connect` replaces the client file's endpoint).
@@ -374,10 +361,8 @@ async fn the_compose_services_run_as_processes_give_the_embedded_metrics() {
         Ok(Ok(o)) => panic!("fleet failed: {}", o.status),
         other => panic!("cannot run the fleet: {other:?}"),
     };
-    let deployed: serde_json::Value = match serde_json::from_slice(&output.stdout) {
-        Ok(v) => v,
-        Err(e) => panic!("the fleet's stdout is not its JSON report: {e}"),
-    };
+    let deployed: serde_json::Value = serde_json::from_slice(&output.stdout)
+        .unwrap_or_else(|e| panic!("the fleet's stdout is not its JSON report: {e}"));
 
     // SIGTERM stops every node cleanly.
     for (name, child) in &mut nodes.0 {
@@ -427,10 +412,8 @@ async fn the_compose_services_run_as_processes_give_the_embedded_metrics() {
         Ok(d) => d,
         Err(e) => panic!("{e}"),
     };
-    let deepc = match sim_driver::collect::deepc_settings(&city, &data, scenario.upper.alpha) {
-        Ok(d) => d,
-        Err(e) => panic!("{e}"),
-    };
+    let deepc = sim_driver::collect::deepc_settings(&city, &data, scenario.upper.alpha)
+        .unwrap_or_else(|e| panic!("{e}"));
     let settings = job_settings(Policy::UpperLower, 1, scenario.fleet.vehicles, &fleet);
     let (_trigger, shutdown) = Shutdown::new();
     let embedded = match run_embedded(

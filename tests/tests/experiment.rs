@@ -11,10 +11,8 @@ use amod_tests::workspace_file;
 use sim_driver::experiment::{self, ExperimentConfig, ROWS};
 
 fn short_scenario() -> Scenario {
-    let text = match std::fs::read_to_string(workspace_file("scenarios/builtin.toml")) {
-        Ok(t) => t,
-        Err(e) => panic!("{e}"),
-    };
+    let text = std::fs::read_to_string(workspace_file("scenarios/builtin.toml"))
+        .unwrap_or_else(|e| panic!("{e}"));
     let text = text
         .replace("count = 5", "count = 2")
         .replace(
@@ -28,10 +26,8 @@ fn short_scenario() -> Scenario {
     let text = format!(
         "{text}\n[time]\nwarmup_s = 1800.0\nwindow_s = 1800.0\n\n[upper]\nt_d = 80\nt_ini = 3\nhorizon = 2\n"
     );
-    match Scenario::from_toml(&text, std::path::Path::new("short-experiment.toml")) {
-        Ok(s) => s,
-        Err(e) => panic!("{e}"),
-    }
+    Scenario::from_toml(&text, std::path::Path::new("short-experiment.toml"))
+        .unwrap_or_else(|e| panic!("{e}"))
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -60,10 +56,8 @@ async fn a_short_experiment_writes_the_table_of_all_six_rows() {
         Ok(c) => Arc::new(c),
         Err(e) => panic!("{e}"),
     };
-    let deepc = match sim_driver::collect::deepc_settings(&city, &data, 150.0) {
-        Ok(d) => d,
-        Err(e) => panic!("{e}"),
-    };
+    let deepc =
+        sim_driver::collect::deepc_settings(&city, &data, 150.0).unwrap_or_else(|e| panic!("{e}"));
     let out = std::env::temp_dir().join(format!("amod-experiment-{}", std::process::id()));
     let deepc_alpha0 = match sim_driver::collect::deepc_settings(&city, &data, 0.0) {
         Ok(d) => Some(d),
@@ -96,27 +90,29 @@ async fn a_short_experiment_writes_the_table_of_all_six_rows() {
     };
     for o in outcomes {
         assert_eq!(o.report.rejected_messages, 0, "{}", ROWS[o.row].label);
-        assert!(o.report.requests > 0);
+        assert!(o.report.summary.requests > 0);
     }
     // Same requests for every row at the seed; the larger fleet is 1.5×.
-    let requests = report("none").requests;
-    assert!(outcomes.iter().all(|o| o.report.requests == requests));
+    let requests = report("none").summary.requests;
+    assert!(
+        outcomes
+            .iter()
+            .all(|o| o.report.summary.requests == requests)
+    );
     assert_eq!(report("none-x1.5").vehicles, 450);
     // The controllers act: LP and coverage drive empty vehicles, DeePC plans.
-    assert!(report("lp").rebalancing_km > 0.0);
-    assert!(report("lower").rebalancing_km > report("none").rebalancing_km);
+    assert!(report("lp").summary.rebalancing_km > 0.0);
+    assert!(report("lower").summary.rebalancing_km > report("none").summary.rebalancing_km);
     for key in ["upper", "upper+lower"] {
         let sum_u = report(key).sum_u.unwrap_or_default();
         let total: f64 = sum_u.iter().flatten().sum();
         assert!(total > 0.0, "{key}: Σ u = {total}");
     }
     // More vehicles, same requests: no fewer answered.
-    assert!(report("none-x1.5").answered >= report("none").answered);
+    assert!(report("none-x1.5").summary.answered >= report("none").summary.answered);
 
-    let summary = match experiment::write_tables(&out, &city.scenario.name, outcomes) {
-        Ok(s) => s,
-        Err(e) => panic!("{e}"),
-    };
+    let summary = experiment::write_tables(&out, &city.scenario.name, outcomes)
+        .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(summary.len(), ROWS.len());
     let table = std::fs::read_to_string(out.join("table.md")).unwrap_or_default();
     for row in &ROWS {

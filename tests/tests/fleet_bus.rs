@@ -14,10 +14,8 @@ use sim_driver::stand_in::{self, Behaviour};
 
 /// The built-in city with a short time frame: 10 min warm-up, 30 min window.
 fn short_city() -> Arc<City> {
-    let mut scenario = match Scenario::read(&workspace_file("scenarios/builtin.toml")) {
-        Ok(s) => s,
-        Err(e) => panic!("{e}"),
-    };
+    let mut scenario =
+        Scenario::read(&workspace_file("scenarios/builtin.toml")).unwrap_or_else(|e| panic!("{e}"));
     scenario.time.warmup_s = 600.0;
     scenario.time.window_s = 1800.0;
     scenario.upper.horizon = 1;
@@ -30,10 +28,9 @@ fn short_city() -> Arc<City> {
 /// Two sessions: the fleet's, listening on a free loopback port, and the
 /// node's, connected to it.
 async fn linked_sessions() -> (Session, Session) {
-    match amod_bus::linked_loopback_sessions().await {
-        Ok(pair) => pair,
-        Err(e) => panic!("{e}"),
-    }
+    amod_bus::linked_loopback_sessions()
+        .await
+        .unwrap_or_else(|e| panic!("{e}"))
 }
 
 fn settings(fleet: &str, timeout: Duration) -> RunSettings {
@@ -72,10 +69,7 @@ async fn run_with_stand_in(
         shutdown.clone(),
     ));
     if rogue {
-        let keys = match amod_proto::Keys::new(fleet_name) {
-            Ok(k) => k,
-            Err(e) => panic!("{e}"),
-        };
+        let keys = amod_proto::Keys::new(fleet_name).unwrap_or_else(|e| panic!("{e}"));
         let session = node_session.clone();
         let mut stop = shutdown.clone();
         tokio::spawn(async move {
@@ -116,10 +110,7 @@ async fn lockstep_run_with_a_stand_in_over_tcp_is_reproducible() {
         false,
     )
     .await;
-    let stats = match first {
-        Ok(s) => s,
-        Err(e) => panic!("{e}"),
-    };
+    let stats = first.unwrap_or_else(|e| panic!("{e}"));
     // Every tick was answered and the targets were applied.
     assert!(stats.ticks > 50, "{} ticks", stats.ticks);
     assert!(stats.targets_applied > 0);
@@ -193,10 +184,7 @@ async fn invalid_messages_are_dropped_counted_and_never_applied() {
         true,
     )
     .await;
-    let stats = match result {
-        Ok(s) => s,
-        Err(e) => panic!("{e}"),
-    };
+    let stats = result.unwrap_or_else(|e| panic!("{e}"));
     let rejected: u64 = stats.rejected.values().sum();
     // Two bad payloads per tick, each refused (a few may race the end of the run).
     assert!(

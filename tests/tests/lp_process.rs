@@ -20,7 +20,7 @@ async fn a_separate_lp_process_gives_the_embedded_metrics() {
             ]
         })
         .await;
-    assert!(embedded.rebalancing_km > 0.0, "LP moved no vehicle");
+    assert!(embedded.summary.rebalancing_km > 0.0, "LP moved no vehicle");
     assert!(embedded.targets_applied > 0);
     assert_eq!(embedded.rejected_messages, 0);
     assert_eq!(

@@ -19,16 +19,12 @@ use sim_driver::run::{Policy, RunReport, Warmup};
 /// The built-in city, no warm-up, a 20-min window (and one upper step after
 /// it, the shortest horizon).
 fn city() -> Arc<City> {
-    let text = match std::fs::read_to_string(workspace_file("scenarios/builtin.toml")) {
-        Ok(t) => t,
-        Err(e) => panic!("{e}"),
-    };
+    let text = std::fs::read_to_string(workspace_file("scenarios/builtin.toml"))
+        .unwrap_or_else(|e| panic!("{e}"));
     let text =
         format!("{text}\n[time]\nwarmup_s = 0.0\nwindow_s = 1200.0\n\n[upper]\nhorizon = 1\n");
-    let scenario = match Scenario::from_toml(&text, std::path::Path::new("own-clock.toml")) {
-        Ok(s) => s,
-        Err(e) => panic!("{e}"),
-    };
+    let scenario = Scenario::from_toml(&text, std::path::Path::new("own-clock.toml"))
+        .unwrap_or_else(|e| panic!("{e}"));
     match City::load(&scenario, None) {
         Ok(c) => Arc::new(c),
         Err(e) => panic!("{e}"),
@@ -44,14 +40,11 @@ async fn run(city: &Arc<City>, policy: Policy, mode: Option<ClockMode>) -> (RunR
     if let Some(mode) = mode {
         settings.mode = mode;
     }
-    let session = match ZenohArgs::default().open().await {
-        Ok(s) => s,
-        Err(e) => panic!("{e}"),
-    };
-    let keys = match Keys::new(&settings.fleet) {
-        Ok(k) => k,
-        Err(e) => panic!("{e}"),
-    };
+    let session = ZenohArgs::default()
+        .open()
+        .await
+        .unwrap_or_else(|e| panic!("{e}"));
+    let keys = Keys::new(&settings.fleet).unwrap_or_else(|e| panic!("{e}"));
     let mut targets: Subscription<TargetBatch> = match Subscription::new(
         &session,
         &keys.all_region_targets(),
@@ -112,18 +105,18 @@ async fn nodes_on_their_own_clocks_serve_a_fleet_without_one() {
         );
         // The nodes' targets reached the fleet and moved vehicles.
         assert!(live.targets_applied > 0, "{name}: no target applied");
-        assert!(live.rebalancing_km > 0.0, "{name}: nobody moved");
+        assert!(live.summary.rebalancing_km > 0.0, "{name}: nobody moved");
         if policy == Policy::Random {
             assert!(transfers > 0, "random: no plan was carried out");
         }
         // The same requests; the control differs from lockstep only by
         // timing (targets a tick late, now and then), so the outcome is close.
-        assert_eq!(live.requests, lockstep.requests);
+        assert_eq!(live.summary.requests, lockstep.summary.requests);
         assert!(
-            (live.answer_rate - lockstep.answer_rate).abs() < 0.05,
+            (live.summary.answer_rate - lockstep.summary.answer_rate).abs() < 0.05,
             "{name}: answer rate {} live without a clock, {} in lockstep",
-            live.answer_rate,
-            lockstep.answer_rate
+            live.summary.answer_rate,
+            lockstep.summary.answer_rate
         );
     }
 }

@@ -15,10 +15,8 @@ use rand_chacha::ChaCha8Rng;
 
 fn futian(test: &str) -> Option<City> {
     let dir = data_dir(test)?;
-    let scenario = match Scenario::read(&workspace_file("scenarios/shenzhen-futian.toml")) {
-        Ok(s) => s,
-        Err(e) => panic!("{e}"),
-    };
+    let scenario = Scenario::read(&workspace_file("scenarios/shenzhen-futian.toml"))
+        .unwrap_or_else(|e| panic!("{e}"));
     match City::load(&scenario, Some(&dir)) {
         Ok(city) => Some(city),
         Err(e) => panic!("{e}"),
@@ -106,10 +104,7 @@ fn real_graphml_quirks_are_handled() {
         Ok(t) => t,
         Err(e) => panic!("{}: {e}", path.display()),
     };
-    let raw = match graphml::parse(&text) {
-        Ok(raw) => raw,
-        Err(e) => panic!("{e}"),
-    };
+    let raw = graphml::parse(&text).unwrap_or_else(|e| panic!("{e}"));
     // The data README: 1970 nodes, 3908 directed edges.
     assert_eq!(raw.nodes.len(), 1970);
     assert_eq!(raw.edges.len(), 3908);
@@ -128,10 +123,8 @@ fn real_graphml_quirks_are_handled() {
         *s = s.min(e.length_m);
     }
     let (network, stats) =
-        match amod_city::Network::from_raw(&raw, &amod_city::SpeedModel::uniform(17.0)) {
-            Ok(n) => n,
-            Err(e) => panic!("{e}"),
-        };
+        amod_city::Network::from_raw(&raw, &amod_city::SpeedModel::uniform(17.0))
+            .unwrap_or_else(|e| panic!("{e}"));
     assert!(stats.parallel_edges_dropped > 0);
     for e in network.edges() {
         let key = (network.node(e.from).osm_id, network.node(e.to).osm_id);
@@ -144,10 +137,8 @@ fn kmeans_on_the_real_network_is_deterministic() {
     let Some(city) = futian("kmeans_on_the_real_network_is_deterministic") else {
         return;
     };
-    let again = match regions::partition(&city.network, 5, city.scenario.regions.seed) {
-        Ok(p) => p,
-        Err(e) => panic!("{e}"),
-    };
+    let again = regions::partition(&city.network, 5, city.scenario.regions.seed)
+        .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(again, city.partition);
     let lons: Vec<f64> = city
         .partition

@@ -239,10 +239,7 @@ mod tests {
 
     #[test]
     fn ticks_are_numbered_from_the_epoch_with_upper_steps_every_t_u() {
-        let clock = match WallClock::new(30.0, 600.0, 1.0, 7) {
-            Ok(c) => c,
-            Err(e) => panic!("{e}"),
-        };
+        let clock = WallClock::new(30.0, 600.0, 1.0, 7).unwrap_or_else(|e| panic!("{e}"));
         // 2026-12-12 12:00:00 UTC is a multiple of 10 minutes.
         let noon = 1_797_076_800.0;
         assert_eq!(clock.seq_at(noon), 59_902_560);
@@ -256,10 +253,7 @@ mod tests {
         assert!(!lower.upper_due);
         assert_eq!(lower.upper_step, 0);
         // Faster virtual time: ten times as many ticks.
-        let fast = match WallClock::new(30.0, 600.0, 10.0, 7) {
-            Ok(c) => c,
-            Err(e) => panic!("{e}"),
-        };
+        let fast = WallClock::new(30.0, 600.0, 10.0, 7).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(fast.seq_at(noon), 599_025_600);
     }
 
@@ -279,10 +273,7 @@ mod tests {
 
     #[tokio::test]
     async fn a_wait_cut_short_waits_for_the_same_tick_again() {
-        let mut clock = match WallClock::new(0.2, 0.8, 1.0, 1) {
-            Ok(c) => c,
-            Err(e) => panic!("{e}"),
-        };
+        let mut clock = WallClock::new(0.2, 0.8, 1.0, 1).unwrap_or_else(|e| panic!("{e}"));
         let first = clock.next().await.seq;
         // Cut the wait for the next tick short, past its boundary.
         let cut = tokio::time::timeout(Duration::from_millis(1), clock.next()).await;
@@ -295,10 +286,7 @@ mod tests {
 
     #[tokio::test]
     async fn next_waits_for_the_boundary_and_never_repeats_a_tick() {
-        let mut clock = match WallClock::new(0.05, 0.2, 1.0, 1) {
-            Ok(c) => c,
-            Err(e) => panic!("{e}"),
-        };
+        let mut clock = WallClock::new(0.05, 0.2, 1.0, 1).unwrap_or_else(|e| panic!("{e}"));
         let first = clock.next().await;
         assert!(unix_now_s() >= clock.due_unix_s(first.seq) - 1e-3);
         let second = clock.next().await;

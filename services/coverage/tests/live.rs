@@ -20,10 +20,7 @@ const REGION: u32 = 0;
 
 fn city() -> Arc<City> {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenarios/builtin.toml");
-    let scenario = match Scenario::read(std::path::Path::new(path)) {
-        Ok(s) => s,
-        Err(e) => panic!("{e}"),
-    };
+    let scenario = Scenario::read(std::path::Path::new(path)).unwrap_or_else(|e| panic!("{e}"));
     match City::load(&scenario, None) {
         Ok(c) => Arc::new(c),
         Err(e) => panic!("{e}"),
@@ -85,14 +82,11 @@ impl Node {
 
 async fn start_node(city: &Arc<City>, tag: &str, expect_plan: bool) -> Node {
     let fleet = format!("{tag}-{}", std::process::id());
-    let keys = match Keys::new(&fleet) {
-        Ok(k) => k,
-        Err(e) => panic!("{e}"),
-    };
-    let session = match ZenohArgs::default().open().await {
-        Ok(s) => s,
-        Err(e) => panic!("{e}"),
-    };
+    let keys = Keys::new(&fleet).unwrap_or_else(|e| panic!("{e}"));
+    let session = ZenohArgs::default()
+        .open()
+        .await
+        .unwrap_or_else(|e| panic!("{e}"));
     let (trigger, shutdown) = Shutdown::new();
     let config = NodeConfig {
         fleet,

@@ -45,19 +45,15 @@ async fn next_plan(plans: &mut Subscription<TransferPlan>) -> u64 {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_lost_report_does_not_stall_the_planner_in_live_mode() {
     let fleet = format!("deepc-live-{}", std::process::id());
-    let keys = match Keys::new(&fleet) {
-        Ok(k) => k,
-        Err(e) => panic!("{e}"),
-    };
-    let session = match ZenohArgs::default().open().await {
-        Ok(s) => s,
-        Err(e) => panic!("{e}"),
-    };
+    let keys = Keys::new(&fleet).unwrap_or_else(|e| panic!("{e}"));
+    let session = ZenohArgs::default()
+        .open()
+        .await
+        .unwrap_or_else(|e| panic!("{e}"));
     let mut plans: Subscription<TransferPlan> =
-        match Subscription::new(&session, &keys.plan(), Rejections::default()).await {
-            Ok(s) => s,
-            Err(e) => panic!("{e}"),
-        };
+        Subscription::new(&session, &keys.plan(), Rejections::default())
+            .await
+            .unwrap_or_else(|e| panic!("{e}"));
     let (trigger, shutdown) = Shutdown::new();
     let config = PlannerConfig {
         fleet: fleet.clone(),

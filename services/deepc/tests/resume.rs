@@ -96,19 +96,15 @@ async fn plan_after_resume(warmup: bool) -> (TransferPlan, Window, u64) {
     if let Err(e) = std::fs::write(&file, serde_json::to_string(&saved).unwrap_or_default()) {
         panic!("{e}");
     }
-    let session = match ZenohArgs::default().open().await {
-        Ok(s) => s,
-        Err(e) => panic!("{e}"),
-    };
-    let keys = match Keys::new(&fleet) {
-        Ok(k) => k,
-        Err(e) => panic!("{e}"),
-    };
+    let session = ZenohArgs::default()
+        .open()
+        .await
+        .unwrap_or_else(|e| panic!("{e}"));
+    let keys = Keys::new(&fleet).unwrap_or_else(|e| panic!("{e}"));
     let mut plans: Subscription<TransferPlan> =
-        match Subscription::new(&session, &keys.plan(), Rejections::default()).await {
-            Ok(s) => s,
-            Err(e) => panic!("{e}"),
-        };
+        Subscription::new(&session, &keys.plan(), Rejections::default())
+            .await
+            .unwrap_or_else(|e| panic!("{e}"));
     let (trigger, shutdown) = Shutdown::new();
     let config = PlannerConfig {
         fleet: fleet.clone(),

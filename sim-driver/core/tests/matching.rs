@@ -36,10 +36,7 @@ fn line_city(edge_times_s: &[f64]) -> Arc<City> {
     }
     let raw = RawGraph { nodes, edges };
     let (network, cleaning): (Network, CleaningStats) =
-        match Network::from_raw(&raw, &SpeedModel::uniform(36.0)) {
-            Ok(n) => n,
-            Err(e) => panic!("{e}"),
-        };
+        Network::from_raw(&raw, &SpeedModel::uniform(36.0)).unwrap_or_else(|e| panic!("{e}"));
     let mut scenario = Scenario::default();
     scenario.regions.count = 1;
     scenario.regions.phi_o = vec![1.0];

@@ -147,8 +147,8 @@ fn run_printer() -> impl FnMut(&str, u64, &sim_driver::run::RunReport, usize, us
     |label, seed, report, done, total| {
         eprintln!(
             "[{done}/{total}] {label} seed {seed}: answer rate {:.2} %, wait {:.1} s ({:.1} s)",
-            100.0 * report.answer_rate,
-            report.mean_wait_s,
+            100.0 * report.summary.answer_rate,
+            report.summary.mean_wait_s,
             report.wall_s
         );
     }

@@ -203,7 +203,7 @@ pub(super) fn cancellations(
     let r = city.partition.count();
     let top = pair
         .iter()
-        .flat_map(|(_, rep)| rep.cancelled_by_region.iter())
+        .flat_map(|(_, rep)| rep.summary.cancelled_by_region.iter())
         .copied()
         .max()
         .unwrap_or(1)
@@ -233,19 +233,15 @@ pub(super) fn cancellations(
         for (k, ((label, report), color)) in pair.iter().zip(colors).enumerate() {
             let offset = if k == 0 { -0.2 } else { 0.2 };
             chart
-                .draw_series(
-                    report
-                        .cancelled_by_region
-                        .iter()
-                        .enumerate()
-                        .map(|(i, &c)| {
-                            let x = i as f64 + offset;
-                            Rectangle::new([(x - 0.18, 0.0), (x + 0.18, c as f64)], color.filled())
-                        }),
-                )?
+                .draw_series(report.summary.cancelled_by_region.iter().enumerate().map(
+                    |(i, &c)| {
+                        let x = i as f64 + offset;
+                        Rectangle::new([(x - 0.18, 0.0), (x + 0.18, c as f64)], color.filled())
+                    },
+                ))?
                 .label(format!(
                     "{label}: {} cancelled in all",
-                    report.cancelled_by_region.iter().sum::<u64>()
+                    report.summary.cancelled_by_region.iter().sum::<u64>()
                 ))
                 .legend(move |(x, y)| {
                     Rectangle::new([(x, y - 6), (x + 16, y + 6)], color.filled())

@@ -21,20 +21,14 @@ pub use amod_tests::binary;
 /// A short built-in scenario written to a scratch file named after `tag`
 /// (the processes read it too).
 pub fn short_scenario(tag: &str) -> (PathBuf, Arc<City>) {
-    let text = match std::fs::read_to_string(SCENARIO) {
-        Ok(t) => t,
-        Err(e) => panic!("{SCENARIO}: {e}"),
-    };
+    let text = std::fs::read_to_string(SCENARIO).unwrap_or_else(|e| panic!("{SCENARIO}: {e}"));
     let text =
         format!("{text}\n[time]\nwarmup_s = 600.0\nwindow_s = 1800.0\n\n[upper]\nhorizon = 1\n");
     let path = std::env::temp_dir().join(format!("amod-{tag}-{}.toml", std::process::id()));
     if let Err(e) = std::fs::write(&path, text) {
         panic!("{}: {e}", path.display());
     }
-    let scenario = match Scenario::read(&path) {
-        Ok(s) => s,
-        Err(e) => panic!("{e}"),
-    };
+    let scenario = Scenario::read(&path).unwrap_or_else(|e| panic!("{e}"));
     match City::load(&scenario, None) {
         Ok(city) => (path, Arc::new(city)),
         Err(e) => panic!("{e}"),
@@ -89,10 +83,10 @@ pub async fn embedded_and_processes(
 
     // Embedded: every node on the fleet's session.
     let fleet = format!("{tag}-embedded-{}", std::process::id());
-    let session = match ZenohArgs::default().open().await {
-        Ok(s) => s,
-        Err(e) => panic!("{e}"),
-    };
+    let session = ZenohArgs::default()
+        .open()
+        .await
+        .unwrap_or_else(|e| panic!("{e}"));
     let run = |session, fleet: String, policy_nodes| {
         let city = city.clone();
         async move {
@@ -120,10 +114,7 @@ pub async fn embedded_and_processes(
 
     // Processes: the fleet listens on a free port, the nodes connect. The
     // warm-up's stand-ins for the roles the policy lacks run with the fleet.
-    let port = match amod_bus::free_local_port() {
-        Ok(p) => p,
-        Err(e) => panic!("{e}"),
-    };
+    let port = amod_bus::free_local_port().unwrap_or_else(|e| panic!("{e}"));
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let fleet = format!("{tag}-processes-{}", std::process::id());
     let session = match amod_bus::loopback_args(Some(endpoint.clone()), None)

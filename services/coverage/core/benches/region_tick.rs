@@ -23,15 +23,9 @@ fn city() -> City {
     } else {
         "scenarios/builtin.toml"
     };
-    let scenario = match Scenario::read(&root.join(file)) {
-        Ok(s) => s,
-        Err(e) => panic!("{e}"),
-    };
+    let scenario = Scenario::read(&root.join(file)).unwrap_or_else(|e| panic!("{e}"));
     eprintln!("city: {file}");
-    match City::load(&scenario, data.as_deref()) {
-        Ok(c) => c,
-        Err(e) => panic!("{e}"),
-    }
+    City::load(&scenario, data.as_deref()).unwrap_or_else(|e| panic!("{e}"))
 }
 
 fn main() {

@@ -18,10 +18,7 @@ fn main() {
     let data = data(3000 + 200);
     let (train, test) = data.split_at(3000);
     let start = Instant::now();
-    let model = match Model::new(train, d, weights) {
-        Ok(m) => m,
-        Err(e) => panic!("{e}"),
-    };
+    let model = Model::new(train, d, weights).unwrap_or_else(|e| panic!("{e}"));
     println!(
         "offline factorization: {:.2} s (Hankel {} columns, rank {}, {} free coordinates)",
         start.elapsed().as_secs_f64(),

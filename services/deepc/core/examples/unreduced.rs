@@ -23,10 +23,7 @@ fn main() {
     let at = 0;
     let online = online_at(test, at, d);
     let start = Instant::now();
-    let model = match Model::new(train, d, weights.clone()) {
-        Ok(m) => m,
-        Err(e) => panic!("{e}"),
-    };
+    let model = Model::new(train, d, weights.clone()).unwrap_or_else(|e| panic!("{e}"));
     let plan = model.solve(&online, 60.0);
     println!(
         "reduced: {:?}, objective {:.6}, {:.2} s including the factorization",

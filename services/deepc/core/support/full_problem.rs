@@ -10,10 +10,7 @@ use clarabel::solver::{
 
 /// The full problem over (g, σ_y), straight from the paper.
 pub fn full_objective(data: &[Sample], d: Dims, w: &Weights, on: &Online) -> (SolverStatus, f64) {
-    let h = match hankel(data, d) {
-        Ok(h) => h,
-        Err(e) => panic!("{e}"),
-    };
+    let h = hankel(data, d).unwrap_or_else(|e| panic!("{e}"));
     let r_ = d.regions;
     let (m, p) = (d.m(), d.p_w());
     let t = h.ncols();
@@ -99,10 +96,8 @@ pub fn full_objective(data: &[Sample], d: Dims, w: &Weights, on: &Online) -> (So
     let Ok(settings) = settings else {
         panic!("settings")
     };
-    let mut solver = match DefaultSolver::new(&p_mat, &q, &a, &b, &cones, settings) {
-        Ok(s) => s,
-        Err(e) => panic!("{e:?}"),
-    };
+    let mut solver = DefaultSolver::new(&p_mat, &q, &a, &b, &cones, settings)
+        .unwrap_or_else(|e| panic!("{e:?}"));
     solver.solve();
     (solver.solution.status, solver.solution.obj_val)
 }

@@ -63,10 +63,7 @@ fn reduced_solve_matches_the_full_problem() {
     };
     for seed in 0..3 {
         let data = data(300, seed);
-        let model = match Model::new(&data, d, weights()) {
-            Ok(m) => m,
-            Err(e) => panic!("{e}"),
-        };
+        let model = Model::new(&data, d, weights()).unwrap_or_else(|e| panic!("{e}"));
         // 294 Hankel columns, 63 rows: more columns than known rows.
         assert_eq!(model.columns, 294);
         assert!(model.free() > 0 && model.free() < model.rank());
@@ -109,10 +106,7 @@ fn infeasible_and_degenerate_inputs_give_failed_plans() {
         horizon: 3,
     };
     let data = data(300, 9);
-    let model = match Model::new(&data, d, weights()) {
-        Ok(m) => m,
-        Err(e) => panic!("{e}"),
-    };
+    let model = Model::new(&data, d, weights()).unwrap_or_else(|e| panic!("{e}"));
     // Negative empty vehicles: no u ≥ 0 has those row sums.
     let mut on = synthetic::online_at(&data, 60, d);
     on.empty = vec![-5.0, 3.0];
@@ -138,10 +132,7 @@ fn infeasible_and_degenerate_inputs_give_failed_plans() {
             y: vec![0.0; 2],
         })
         .collect();
-    let degenerate = match Model::new(&zeros, d, weights()) {
-        Ok(m) => m,
-        Err(e) => panic!("{e}"),
-    };
+    let degenerate = Model::new(&zeros, d, weights()).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(degenerate.rank(), 0);
     let plan = degenerate.solve(&synthetic::online_at(&data, 60, d), 10.0);
     assert!(!plan.status.is_usable());

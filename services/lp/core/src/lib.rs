@@ -197,10 +197,7 @@ mod tests {
                     }
                 })
                 .collect();
-            let a = match assign(&costs, vehicles, requests) {
-                Ok(a) => a,
-                Err(e) => panic!("{e}"),
-            };
+            let a = assign(&costs, vehicles, requests).unwrap_or_else(|e| panic!("{e}"));
             assert_eq!(a.pairs.len(), vehicles.min(requests));
             let mut seen_v = vec![false; vehicles];
             let mut seen_q = vec![false; requests];
@@ -226,10 +223,7 @@ mod tests {
         // Two vehicles, three requests: the greedy choice (v0 → q0 at 1 s)
         // forces v1 → q1 at 100 s; the optimum pays 2 + 3.
         let costs = [1.0, 2.0, 50.0, 3.0, 100.0, 80.0];
-        let a = match assign(&costs, 2, 3) {
-            Ok(a) => a,
-            Err(e) => panic!("{e}"),
-        };
+        let a = assign(&costs, 2, 3).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(a.pairs, vec![(0, 1), (1, 0)]);
         assert!((a.total_s - 5.0).abs() < 1e-9);
     }
