@@ -18,8 +18,9 @@
 //! anchor never comes are handed back as [`Next::Unanchored`] when a later
 //! slot is released, never waited for: the node never saw that tick.
 //!
-//! Every refusal of a part goes through [`Assembler::slot`], so that run
-//! epochs and bounded sequence windows have one place to be added.
+//! Every refusal of a part is decided by [`Assembler::refuses`] (which
+//! [`Assembler::slot`] asks), so that run epochs and bounded sequence
+//! windows have one place to be added.
 
 use std::collections::BTreeMap;
 
@@ -91,11 +92,17 @@ impl<S: Slot> Assembler<S> {
         self.released
     }
 
+    /// Why a part of `seq` would be refused, if it would (for a node that
+    /// must decide before it builds the part).
+    pub fn refuses(&self, seq: u64) -> Option<Refused> {
+        (seq <= self.released).then_some(Refused::Stale)
+    }
+
     /// The slot of `seq`, to add a part to (created empty if needed);
     /// refused when `seq` is already over.
     pub fn slot(&mut self, seq: u64) -> Result<&mut S, Refused> {
-        if seq <= self.released {
-            return Err(Refused::Stale);
+        if let Some(refused) = self.refuses(seq) {
+            return Err(refused);
         }
         Ok(self.slots.entry(seq).or_default())
     }

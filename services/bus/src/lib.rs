@@ -19,7 +19,7 @@ pub use assembler::{Assembler, Next, Refused, Slot};
 pub use clock::{
     Clock, ClockArgs, ClockError, MAX_LAG_TICKS, MAX_SKEW_TICKS, OFF_CLOCK, WallClock, unix_now_s,
 };
-pub use node::{NodeArgs, NodeContext, node_main, on_known_nodes};
+pub use node::{NodeArgs, NodeContext, NodeSetup, node_main, on_known_nodes};
 
 /// A failure of the bus.
 #[derive(Debug, thiserror::Error)]

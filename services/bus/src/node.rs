@@ -1,7 +1,7 @@
 //! What every node binary shares: its flags ([`NodeArgs`]) and its `main`
-//! ([`node_main`]): load the scenario's city, make the clock, open the
-//! session, stop on SIGINT or SIGTERM, close the session, report an error
-//! without a backtrace.
+//! ([`node_main`]): load the scenario's city, make the clock and the node's
+//! configuration, open the session, stop on SIGINT or SIGTERM, close the
+//! session, report an error without a backtrace.
 
 use std::future::Future;
 use std::path::PathBuf;
@@ -33,9 +33,9 @@ pub struct NodeArgs {
     pub zenoh: ZenohArgs,
 }
 
-/// What a node's body is given by [`node_main`].
+/// What a node's configuration is made from (before any session opens).
 #[derive(Debug)]
-pub struct NodeContext {
+pub struct NodeSetup {
     /// The scenario read from `--scenario`.
     pub scenario: Scenario,
     /// Its city, loaded.
@@ -44,19 +44,29 @@ pub struct NodeContext {
     pub fleet: String,
     /// The node's own clock (`--own-clock`), if asked for.
     pub wall_clock: Option<WallClock>,
+}
+
+/// What a node's body is given by [`node_main`].
+#[derive(Debug)]
+pub struct NodeContext {
+    /// The scenario's city.
+    pub city: Arc<City>,
     /// The open session (closed by [`node_main`] when the body returns).
     pub session: Session,
     /// Fires on SIGINT or SIGTERM.
     pub shutdown: Shutdown,
 }
 
-/// The whole `main` of a node binary: loads the city of `args.scenario`,
-/// makes the clock, opens the session, runs `body` until it returns (a
-/// signal fires its shutdown), closes the session and exits 0, or reports
-/// the error (`error: …`, exit code 1).
-pub fn node_main<F, Fut>(args: NodeArgs, body: F) -> ExitCode
+/// The whole `main` of a node binary: loads the city of `args.scenario`
+/// and makes the clock; makes the node's configuration with `configure`
+/// (a mistake is reported before anything opens, and a signal meanwhile
+/// stops the process at once); then opens the session, runs `body` until
+/// it returns (a signal fires its shutdown), closes the session and exits
+/// 0, or reports the error (`error: …`, exit code 1).
+pub fn node_main<C, P, F, Fut>(args: NodeArgs, configure: P, body: F) -> ExitCode
 where
-    F: FnOnce(NodeContext) -> Fut,
+    P: FnOnce(&NodeSetup) -> anyhow::Result<C>,
+    F: FnOnce(C, NodeContext) -> Fut,
     Fut: Future<Output = anyhow::Result<()>>,
 {
     crate::process_main(
@@ -67,18 +77,22 @@ where
             let wall_clock = args
                 .clock
                 .wall_clock(scenario.lower.step_s, scenario.upper.step_s)?;
-            let session = args.zenoh.open().await?;
-            let (trigger, shutdown) = Shutdown::new();
-            crate::trigger_on_signals(trigger);
-            let context = NodeContext {
+            let setup = NodeSetup {
                 scenario,
                 city: Arc::new(city),
                 fleet: args.fleet,
                 wall_clock,
+            };
+            let config = configure(&setup)?;
+            let session = args.zenoh.open().await?;
+            let (trigger, shutdown) = Shutdown::new();
+            crate::trigger_on_signals(trigger);
+            let context = NodeContext {
+                city: setup.city,
                 session: session.clone(),
                 shutdown,
             };
-            let result = body(context).await;
+            let result = body(config, context).await;
             let _ = session.close().await;
             result
         },

@@ -1,6 +1,6 @@
 //! The flags of the `amod-coverage` binary.
 
-use amod_bus::{NodeArgs, NodeContext};
+use amod_bus::{NodeArgs, NodeSetup};
 
 use crate::NodeConfig;
 
@@ -37,15 +37,19 @@ pub struct Args {
 
 impl Args {
     /// The node's configuration in `node`'s scenario.
-    pub fn config(&self, node: &NodeContext) -> NodeConfig {
-        NodeConfig {
+    pub fn config(&self, node: &NodeSetup) -> anyhow::Result<NodeConfig> {
+        let radius_s = self.radius.unwrap_or(node.scenario.lower.radius_s);
+        if !(radius_s.is_finite() && radius_s > 0.0) {
+            anyhow::bail!("--radius must be a positive number of seconds (got {radius_s})");
+        }
+        Ok(NodeConfig {
             fleet: node.fleet.clone(),
             region: self.region,
             coverage: !self.no_coverage,
             expect_plan: self.expect_plan,
-            radius_s: self.radius.unwrap_or(node.scenario.lower.radius_s),
+            radius_s,
             warmup_only: self.warmup_only,
             wall_clock: node.wall_clock.clone(),
-        }
+        })
     }
 }

@@ -113,7 +113,7 @@ pub struct NodeStats {
     /// Ticks left unanswered by a warm-up-only node after the warm-up.
     pub after_warmup: u64,
     /// Live mode: upper steps whose plan had not come when a later tick
-    /// was in; the node went on without it (a late plan comes into force
+    /// was counted; the node went on without it (a late plan comes into force
     /// at the next tick).
     pub plans_missed: u64,
     /// Reports not published because the node did not see the whole step

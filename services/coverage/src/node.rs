@@ -6,8 +6,9 @@
 //! [`Assembler`]); then its request counts are taken and, at the end of an
 //! upper step, the step's report is published. The second holds an upper
 //! tick whose plan is expected until the plan for the next step is in (in
-//! live mode, only until a later tick is in: the node then goes on without
-//! it); then the tick's targets are computed and published.
+//! live mode, only until a later tick has passed the first gate: the node
+//! then goes on without it); then the tick's targets are computed and
+//! published.
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -192,7 +193,7 @@ impl RegionNode {
         if self.retired {
             return Vec::new();
         }
-        if events.tick_seq <= self.incoming.released() {
+        if self.incoming.refuses(events.tick_seq).is_some() {
             self.stats.stale += 1;
             return Vec::new();
         }
@@ -248,7 +249,11 @@ impl RegionNode {
                     self.counted.insert(seq, (tick, snapshot));
                 }
                 Next::GivenUp(_, parts) => self.lose(parts.tick.as_ref()),
-                // A tick the node never saw: its parts cannot be counted.
+                // A tick whose own message was lost (or that a stalled own
+                // clock skipped): its counts are missing from the step, and
+                // it may have ended one. Before the first count there is no
+                // step to spoil (the first count decides on its own).
+                Next::Unanchored(..) if self.counting => self.lose(None),
                 Next::Unanchored(..) => {}
             }
         }
@@ -260,7 +265,8 @@ impl RegionNode {
         out
     }
 
-    /// A tick given up in live mode (a message of it was lost).
+    /// A tick given up in live mode (a message of it was lost; `None`: the
+    /// tick message itself, so whether it ended a step is unknown).
     fn lose(&mut self, tick: Option<&Tick>) {
         self.stats.skipped += 1;
         if tick.is_some_and(|t| t.upper_due) {
@@ -334,7 +340,7 @@ impl RegionNode {
         let (&seq, (tick, _)) = self.counted.iter().next()?;
         let waits_for_plan = tick.upper_due
             && self.config.plans(tick)
-            && !self.plans.contains_key(&(tick.upper_step + 1));
+            && !self.plans.contains_key(&tick.upper_step.saturating_add(1));
         if waits_for_plan && (tick.lockstep || self.incoming.released() == seq) {
             return None;
         }
@@ -350,15 +356,16 @@ impl RegionNode {
             self.plan = None;
         }
         if tick.upper_due {
-            self.step_in_progress = tick.upper_step + 1;
-            let plan = self.plans.remove(&(tick.upper_step + 1));
+            let next_step = tick.upper_step.saturating_add(1);
+            self.step_in_progress = next_step;
+            let plan = self.plans.remove(&next_step);
             if plan.is_none() && self.config.plans(tick) {
                 self.stats.plans_missed += 1;
             }
             self.plan = plan
                 .filter(|_| self.config.plans(tick))
                 .map(|p| PlanInForce::of_region(&p, self.config.region));
-            self.plans.retain(|&step, _| step > tick.upper_step + 1);
+            self.plans.retain(|&step, _| step > next_step);
             if let Some(plan) = &self.plan {
                 commands.extend(self.start_transfers(tick, snapshot, plan));
             }

@@ -304,3 +304,46 @@ fn in_live_mode_a_lost_plan_is_given_up_and_a_late_one_takes_force() {
         .count();
     assert_eq!(relocations, 2);
 }
+
+#[test]
+fn in_live_mode_a_lost_tick_message_spoils_its_step_report() {
+    let city = city();
+    let mut node = node(&city, false);
+    feed(&mut node, &city, tick(1, 0, false));
+    // Tick 2's own message is lost; its snapshot and events came.
+    node.on_snapshot(snapshot(&city, 2));
+    node.on_events(events(&city, 2));
+    let out = feed(&mut node, &city, tick(3, 1, false));
+    assert!(
+        reports(&out).is_empty(),
+        "step 1 lacks tick 2's counts: no report"
+    );
+    assert_eq!(node.stats().skipped, 1);
+    assert_eq!(node.stats().reports_skipped, 1);
+    // The next step is whole again.
+    feed(&mut node, &city, tick(4, 0, false));
+    let out = feed(&mut node, &city, tick(5, 2, false));
+    assert_eq!(reports(&out).len(), 1);
+    assert_eq!(reports(&out)[0].requests_from, 4);
+
+    // The lost message is an upper tick's: the step it ended is not
+    // reported, and its counts do not leak into the next report.
+    let mut node = self::node(&city, false);
+    feed(&mut node, &city, tick(1, 0, false));
+    node.on_snapshot(snapshot(&city, 2));
+    node.on_events(events(&city, 2));
+    let out = feed(&mut node, &city, tick(3, 0, false));
+    assert!(reports(&out).is_empty());
+    let out = feed(&mut node, &city, tick(4, 2, false));
+    assert!(
+        reports(&out).is_empty(),
+        "step 2 would carry step 1's counts: no report"
+    );
+    feed(&mut node, &city, tick(5, 0, false));
+    let out = feed(&mut node, &city, tick(6, 3, false));
+    assert_eq!(
+        reports(&out)[0].requests_from,
+        4,
+        "step 3: two ticks, two each"
+    );
+}

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use amod_bus::{NodeArgs, NodeContext};
+use amod_bus::{NodeArgs, NodeSetup};
 use anyhow::Context;
 
 use crate::data::CollectedData;
@@ -44,7 +44,7 @@ pub struct Args {
 impl Args {
     /// The node's configuration: reads the data and builds the DeePC model
     /// unless the node plans at random.
-    pub fn config(&self, node: &NodeContext) -> anyhow::Result<PlannerConfig> {
+    pub fn config(&self, node: &NodeSetup) -> anyhow::Result<PlannerConfig> {
         let upper = &node.scenario.upper;
         let mode = if self.random || self.warmup_only {
             PlannerMode::Random

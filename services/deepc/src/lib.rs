@@ -327,28 +327,31 @@ pub async fn run(
         .unwrap_or_default();
     let mut planner = Planner::new(config, window, rejections);
     loop {
-        let actions = tokio::select! {
+        tokio::select! {
             tick = clock.recv() => match tick {
-                Some(t) => planner.on_tick(&t.message),
+                Some(t) => planner.take_tick(&t.message),
                 None => break,
             },
             report = reports.recv() => {
                 let Some(report) = report else { break };
                 let key_region = keys.region_of(&report.key);
-                planner.on_report(key_region, report.message)
+                planner.take_report(key_region, report.message);
             }
             forecast = forecasts.recv() => {
                 let Some(forecast) = forecast else { break };
-                planner.on_forecast(forecast.message)
+                planner.take_forecast(forecast.message);
             }
             _ = shutdown.wait() => break,
-        };
-        for action in actions {
-            match action {
-                Action::Publish(plan) => plans.put(&plan).await?,
-                Action::SaveWindow(window) => {
-                    if let Some(path) = &window_file {
-                        save_window(path, &window);
+        }
+        // One step at a time: each plan goes out as soon as it is made.
+        while let Some(actions) = planner.next_actions() {
+            for action in actions {
+                match action {
+                    Action::Publish(plan) => plans.put(&plan).await?,
+                    Action::SaveWindow(window) => {
+                        if let Some(path) = &window_file {
+                            save_window(path, &window);
+                        }
                     }
                 }
             }

@@ -4,10 +4,13 @@ use clap::Parser;
 
 fn main() -> std::process::ExitCode {
     let args = amod_deepc::Args::parse();
-    amod_bus::node_main(args.node.clone(), move |node| async move {
-        let config = args.config(&node)?;
-        let output = amod_deepc::run(node.session, config, node.shutdown).await?;
-        tracing::info!(plans = output.plans, "stopped");
-        Ok(())
-    })
+    amod_bus::node_main(
+        args.node.clone(),
+        |setup| args.config(setup),
+        |config, node| async move {
+            let output = amod_deepc::run(node.session, config, node.shutdown).await?;
+            tracing::info!(plans = output.plans, "stopped");
+            Ok(())
+        },
+    )
 }

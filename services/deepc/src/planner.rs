@@ -93,96 +93,117 @@ impl Planner {
         }
     }
 
-    /// A tick from the clock.
+    /// A tick from the clock; returns every action now due.
     pub fn on_tick(&mut self, tick: &Tick) -> Vec<Action> {
+        self.take_tick(tick);
+        self.drain()
+    }
+
+    /// A region report, from the key of region `key_region`; returns every
+    /// action now due.
+    pub fn on_report(&mut self, key_region: Option<u32>, report: RegionReport) -> Vec<Action> {
+        self.take_report(key_region, report);
+        self.drain()
+    }
+
+    /// A demand forecast; returns every action now due.
+    pub fn on_forecast(&mut self, forecast: DemandForecast) -> Vec<Action> {
+        self.take_forecast(forecast);
+        self.drain()
+    }
+
+    /// Takes a tick without acting on it (see [`next_actions`](Self::next_actions)).
+    pub fn take_tick(&mut self, tick: &Tick) {
         self.seed = tick.run_seed;
         self.live = !tick.lockstep;
         if tick.upper_due {
             self.warmup_at.insert(tick.upper_step, tick.warmup);
         }
-        self.drain()
     }
 
-    /// A region report, from the key of region `key_region`. The first
-    /// report of a region and step wins; reports of steps over are ignored.
-    pub fn on_report(&mut self, key_region: Option<u32>, report: RegionReport) -> Vec<Action> {
+    /// Takes a region report without acting on it. The first report of a
+    /// region and step wins; reports of steps over are ignored.
+    pub fn take_report(&mut self, key_region: Option<u32>, report: RegionReport) {
         let regions = self.config.regions;
         if report.region as usize >= regions || key_region != Some(report.region) {
             self.rejections
                 .count("region/*/report: unknown region or key mismatch");
-            return Vec::new();
+            return;
         }
         let Ok(slot) = self.steps.slot(report.step) else {
-            return Vec::new();
+            return;
         };
         tracing::debug!(step = report.step, region = report.region, "report");
         slot.regions = regions;
         slot.by_region.entry(report.region).or_insert(report);
-        self.drain()
     }
 
-    /// A demand forecast (the first one for a step wins).
-    pub fn on_forecast(&mut self, forecast: DemandForecast) -> Vec<Action> {
+    /// Takes a demand forecast without acting on it (the first one for a
+    /// step wins).
+    pub fn take_forecast(&mut self, forecast: DemandForecast) {
         if forecast.regions as usize != self.config.regions {
             self.rejections.count("forecast: another number of regions");
-            return Vec::new();
+            return;
         }
         tracing::debug!(step = forecast.step, "forecast");
         self.forecasts.entry(forecast.step).or_insert(forecast);
-        self.drain()
     }
 
-    /// Every step that can be planned now, in order.
+    /// Every action now due, in order.
     fn drain(&mut self) -> Vec<Action> {
         let mut actions = Vec::new();
-        while let Some((step, reports)) = self.steps.oldest() {
-            // Live mode acts with what it has: once a later step is
-            // complete, what this one still lacks will not come.
-            let overtaken = self.live && self.steps.overtaken(step);
-            if !reports.is_complete() {
-                if !overtaken {
-                    break;
-                }
-                tracing::warn!(
-                    step,
-                    "a region report of this step never came: the DeePC past starts again"
-                );
-                self.steps.take(step);
-                self.window.past.clear();
-                self.window.next_u = None;
-                self.window.last_step = step;
-                self.warmup_at.retain(|&s, _| s > step);
-                self.output.steps_lost += 1;
-                actions.push(Action::SaveWindow(self.window.clone()));
-                continue;
-            }
-            // The tick is needed to know who plans; in live mode a lost
-            // tick is inferred from the next one seen.
-            let Some(warmup) = self.warmup_at.range(step..).next().map(|(_, &w)| w) else {
-                break;
-            };
-            if self.config.warmup_only && !warmup {
-                // The warm-up is over: the policy under test has no upper layer.
-                self.steps.clear();
-                self.forecasts.clear();
-                break;
-            }
-            let deepc = match &self.config.mode {
-                PlannerMode::Deepc(settings) if !warmup => Some(settings),
-                _ => None,
-            };
-            // DeePC needs the forecast of the next steps (live: a lost
-            // forecast gives a failed plan, everybody stays).
-            let published = deepc.is_some_and(|d| d.forecast == ForecastSource::Published);
-            if published && !self.forecasts.contains_key(&(step + 1)) && !overtaken {
-                break;
-            }
-            let Some(reports) = self.steps.take(step) else {
-                break;
-            };
-            actions.extend(self.plan_step(step, &reports.by_region, warmup));
+        while let Some(next) = self.next_actions() {
+            actions.extend(next);
         }
         actions
+    }
+
+    /// The actions of the next step that can be taken now (a step given up,
+    /// or a step recorded and the next one planned), `None` when nothing
+    /// more can be done yet. One step at a time, so that a node publishes
+    /// each plan as soon as it is made (a DeePC solve takes time).
+    pub fn next_actions(&mut self) -> Option<Vec<Action>> {
+        let (step, reports) = self.steps.oldest()?;
+        // Live mode acts with what it has: once a later step is complete,
+        // what this one still lacks will not come.
+        let overtaken = self.live && self.steps.overtaken(step);
+        if !reports.is_complete() {
+            if !overtaken {
+                return None;
+            }
+            tracing::warn!(
+                step,
+                "a region report of this step never came: the DeePC past starts again"
+            );
+            self.steps.take(step);
+            self.window.past.clear();
+            self.window.next_u = None;
+            self.window.last_step = step;
+            self.warmup_at.retain(|&s, _| s > step);
+            self.output.steps_lost += 1;
+            return Some(vec![Action::SaveWindow(self.window.clone())]);
+        }
+        // The tick is needed to know who plans; in live mode a lost tick is
+        // inferred from the next one seen.
+        let warmup = self.warmup_at.range(step..).next().map(|(_, &w)| w)?;
+        if self.config.warmup_only && !warmup {
+            // The warm-up is over: the policy under test has no upper layer.
+            self.steps.clear();
+            self.forecasts.clear();
+            return None;
+        }
+        let deepc = match &self.config.mode {
+            PlannerMode::Deepc(settings) if !warmup => Some(settings),
+            _ => None,
+        };
+        // DeePC needs the forecast of the next steps (live: a lost forecast
+        // gives a failed plan, everybody stays).
+        let published = deepc.is_some_and(|d| d.forecast == ForecastSource::Published);
+        if published && !self.forecasts.contains_key(&step.saturating_add(1)) && !overtaken {
+            return None;
+        }
+        let reports = self.steps.take(step)?;
+        Some(self.plan_step(step, &reports.by_region, warmup).into())
     }
 
     /// Records step `step` from its reports and plans step `step + 1`.
@@ -193,8 +214,9 @@ impl Planner {
         warmup: bool,
     ) -> [Action; 2] {
         let r = self.config.regions;
+        let next = step.saturating_add(1);
         let window = &mut self.window;
-        if window.last_step != 0 && step != window.last_step + 1 {
+        if window.last_step != 0 && step != window.last_step.saturating_add(1) {
             // A gap (steps that got no report at all, or a restart after
             // downtime): the past must be contiguous, and the plan made
             // for the step after the last one was never carried out here.
@@ -237,14 +259,12 @@ impl Planner {
             PlannerMode::Random => None,
         };
         let (theta, u_next, status, solve_us) = match deepc {
-            None => random_plan(self.seed, step + 1, &e),
+            None => random_plan(self.seed, next, &e),
             Some(settings) => {
                 let forecast = match settings.forecast {
-                    ForecastSource::Published => {
-                        self.forecasts.remove(&(step + 1)).unwrap_or_default()
-                    }
+                    ForecastSource::Published => self.forecasts.remove(&next).unwrap_or_default(),
                     ForecastSource::History => {
-                        crate::history_forecast(&window.past, r, settings.horizon, step + 1)
+                        crate::history_forecast(&window.past, r, settings.horizon, next)
                     }
                 };
                 deepc_plan(settings, &window.past, &forecast, &e)
@@ -256,9 +276,9 @@ impl Planner {
         }
         self.warmup_at.retain(|&s, _| s > step);
         // Forecasts for steps already planned can never be used.
-        self.forecasts.retain(|&s, _| s > step + 1);
+        self.forecasts.retain(|&s, _| s > next);
         let plan = TransferPlan {
-            step: step + 1,
+            step: next,
             regions: r as u32,
             transfers: u_next.iter().map(|x| (x + 1e-9).floor()).collect(),
             ratios: theta,
@@ -270,7 +290,7 @@ impl Planner {
         tracing::debug!(step = plan.step, status = ?status, "plan published");
         self.output.plans += 1;
         self.output.log.push(PlanRecord {
-            step: step + 1,
+            step: next,
             optimum: u_next.clone(),
             status,
             solve_us,

@@ -1,6 +1,6 @@
 //! The flags of the `amod-lp` binary.
 
-use amod_bus::{NodeArgs, NodeContext};
+use amod_bus::{NodeArgs, NodeSetup};
 
 use crate::LpConfig;
 
@@ -19,10 +19,10 @@ pub struct Args {
 
 impl Args {
     /// The node's configuration.
-    pub fn config(&self, node: &NodeContext) -> LpConfig {
-        LpConfig {
+    pub fn config(&self, node: &NodeSetup) -> anyhow::Result<LpConfig> {
+        Ok(LpConfig {
             fleet: node.fleet.clone(),
             wall_clock: node.wall_clock.clone(),
-        }
+        })
     }
 }

@@ -4,10 +4,13 @@ use clap::Parser;
 
 fn main() -> std::process::ExitCode {
     let args = amod_lp::Args::parse();
-    amod_bus::node_main(args.node.clone(), move |node| async move {
-        let config = args.config(&node);
-        let stats = amod_lp::run(node.session, node.city, config, node.shutdown).await?;
-        tracing::info!(?stats, "stopped");
-        Ok(())
-    })
+    amod_bus::node_main(
+        args.node.clone(),
+        |setup| args.config(setup),
+        |config, node| async move {
+            let stats = amod_lp::run(node.session, node.city, config, node.shutdown).await?;
+            tracing::info!(?stats, "stopped");
+            Ok(())
+        },
+    )
 }

@@ -54,8 +54,9 @@ enum Command {
     Sweep(sweep::SweepArgs),
 }
 
-/// Parses the command line and runs the subcommand; exit code 130 when it
-/// stopped on SIGINT/SIGTERM, 1 on any other error.
+/// Parses the command line and runs the subcommand; exit code 130 when a
+/// run, an experiment or a sweep stopped on SIGINT/SIGTERM, 1 on any other
+/// error (an interrupted data collection included).
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     amod_bus::process_main(
