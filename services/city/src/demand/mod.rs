@@ -71,7 +71,7 @@ pub enum DemandError {
     NothingUsable {
         /// The file.
         path: PathBuf,
-        /// Why.
+        /// Why no row could be used.
         reason: String,
     },
     /// The target shares cannot be reached from the data.
