@@ -281,8 +281,8 @@ impl LaunchError {
 
 /// One run: spawns what it needs ([`spawn_for_run`]) on `node_session`,
 /// runs the fleet on `session` (the same session, or one linked to it),
-/// stops the nodes; the report carries `sum_u` when an embedded upper layer
-/// planned.
+/// stops the nodes; the report carries `sum_u` and `plan_latency_ms` when
+/// an embedded upper layer planned.
 #[allow(clippy::too_many_arguments)]
 pub async fn run_with_nodes(
     session: &Session,
@@ -309,6 +309,8 @@ pub async fn run_with_nodes(
     let (mut report, sim) = result?;
     if let Some(planner) = planner? {
         report.sum_u = Some(runs::sum_u(city, &planner.log, report.upper_step_offset));
+        report.plan_latency_ms =
+            runs::plan_latency(city, &planner.plan_latency_us, report.upper_step_offset);
     }
     Ok((report, sim))
 }

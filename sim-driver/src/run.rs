@@ -229,6 +229,18 @@ pub struct RunReport {
     pub bus_per_tick_us: f64,
     /// Loading the city.
     pub load_ms: f64,
+    /// The embedded upper layer's plan latency over the window's upper
+    /// steps (last region report in → plan published), when one planned.
+    pub plan_latency_ms: Option<Latency>,
+}
+
+/// A latency's median and maximum, ms.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Latency {
+    /// Median (the upper one of an even count).
+    pub median: f64,
+    /// Maximum.
+    pub max: f64,
 }
 
 /// The end of a run: the scenario's horizon, and at least until every
@@ -320,6 +332,7 @@ pub fn report(
         } else {
             0.0
         },
+        plan_latency_ms: None,
         load_ms: city.timings.load_ms
             + city.timings.apsp_ms
             + city.timings.regions_ms
@@ -361,23 +374,43 @@ pub fn write_series(dir: &Path, sim: &Simulator) -> std::io::Result<()> {
     std::fs::write(dir.join("states.csv"), states)
 }
 
+/// Whether the plan for wire step `step` is for an upper step inside the
+/// evaluation window; `offset` is the wire number of the run's step 0.
+fn in_window(city: &City, step: u64, offset: u64) -> bool {
+    let Some(step) = step.checked_sub(offset + 1) else {
+        return false;
+    };
+    let (w0, w1) = city.scenario.window();
+    let start = step as f64 * city.scenario.upper.step_s;
+    start >= w0 && start < w1
+}
+
 /// `Σ_k u*_k` over the upper steps inside the evaluation window; the log's
 /// steps are wire numbers, `offset` that of the run's step 0.
 pub fn sum_u(city: &City, log: &[amod_deepc::PlanRecord], offset: u64) -> Vec<Vec<f64>> {
     let r = city.partition.count();
-    let step_s = city.scenario.upper.step_s;
-    let (w0, w1) = city.scenario.window();
     let mut sum = vec![vec![0.0; r]; r];
     for record in log {
-        let Some(step) = record.step.checked_sub(offset + 1) else {
-            continue;
-        };
-        let start = step as f64 * step_s;
-        if start >= w0 && start < w1 && record.optimum.len() == r * r {
+        if in_window(city, record.step, offset) && record.optimum.len() == r * r {
             for (k, u) in record.optimum.iter().enumerate() {
                 sum[k / r][k % r] += u;
             }
         }
     }
     sum
+}
+
+/// The latency of the plans for the window's upper steps, from the
+/// planner's `(step, µs)` record; `None` without any.
+pub fn plan_latency(city: &City, latencies: &[(u64, u64)], offset: u64) -> Option<Latency> {
+    let mut ms: Vec<f64> = latencies
+        .iter()
+        .filter(|&&(step, _)| in_window(city, step, offset))
+        .map(|&(_, us)| us as f64 / 1000.0)
+        .collect();
+    ms.sort_unstable_by(f64::total_cmp);
+    Some(Latency {
+        median: *ms.get(ms.len() / 2)?,
+        max: *ms.last()?,
+    })
 }

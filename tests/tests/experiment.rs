@@ -107,7 +107,14 @@ async fn a_short_experiment_writes_the_table_of_all_six_rows() {
         let sum_u = report(key).sum_u.unwrap_or_default();
         let total: f64 = sum_u.iter().flatten().sum();
         assert!(total > 0.0, "{key}: Σ u = {total}");
+        // The plans' latency is measured over the window's steps.
+        let latency = report(key).plan_latency_ms;
+        assert!(
+            latency.is_some_and(|l| l.median > 0.0 && l.median <= l.max),
+            "{key}: plan latency {latency:?}"
+        );
     }
+    assert!(report("lower").plan_latency_ms.is_none(), "no upper layer");
     // More vehicles, same requests: no fewer answered.
     assert!(report("none-x1.5").summary.answered >= report("none").summary.answered);
 

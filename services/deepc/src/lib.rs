@@ -263,6 +263,11 @@ pub struct PlannerOutput {
     /// while a later step was complete. Each empties the DeePC past, which
     /// must be contiguous: DeePC plans again after `T_ini` new steps.
     pub steps_lost: u64,
+    /// For every plan published, its step and its latency, µs: from the
+    /// last region report received before it to its publication (the
+    /// solve, and for a step completed by a late forecast, the wait).
+    /// Measured by [`run`]; empty for a planner driven without it.
+    pub plan_latency_us: Vec<(u64, u64)>,
 }
 
 /// Random ratios for region `i`: stay with probability `1 − s`,
@@ -326,6 +331,9 @@ pub async fn run(
         .and_then(|path| load_window(path, &config.fleet))
         .unwrap_or_default();
     let mut planner = Planner::new(config, window, rejections);
+    // Latency: from the last report in to the plan out.
+    let mut last_report = std::time::Instant::now();
+    let mut latencies: Vec<(u64, u64)> = Vec::new();
     loop {
         tokio::select! {
             tick = clock.recv() => match tick {
@@ -334,6 +342,7 @@ pub async fn run(
             },
             report = reports.recv() => {
                 let Some(report) = report else { break };
+                last_report = std::time::Instant::now();
                 let key_region = keys.region_of(&report.key);
                 planner.take_report(key_region, report.message);
             }
@@ -347,7 +356,12 @@ pub async fn run(
         while let Some(actions) = planner.next_actions() {
             for action in actions {
                 match action {
-                    Action::Publish(plan) => plans.put(&plan).await?,
+                    Action::Publish(plan) => {
+                        plans.put(&plan).await?;
+                        let latency_us = last_report.elapsed().as_micros() as u64;
+                        tracing::debug!(step = plan.step, latency_us, "plan published");
+                        latencies.push((plan.step, latency_us));
+                    }
                     Action::SaveWindow(window) => {
                         if let Some(path) = &window_file {
                             save_window(path, &window);
@@ -357,7 +371,19 @@ pub async fn run(
             }
         }
     }
-    Ok(planner.into_output())
+    let mut output = planner.into_output();
+    let mut sorted: Vec<u64> = latencies.iter().map(|&(_, us)| us).collect();
+    sorted.sort_unstable();
+    if let (Some(median), Some(max)) = (sorted.get(sorted.len() / 2), sorted.last()) {
+        tracing::info!(
+            plans = output.plans,
+            latency_median_ms = *median as f64 / 1000.0,
+            latency_max_ms = *max as f64 / 1000.0,
+            "upper-layer node down"
+        );
+    }
+    output.plan_latency_us = latencies;
+    Ok(output)
 }
 
 /// The window saved in `path` for `fleet`, if there is one.

@@ -65,6 +65,7 @@ impl Planner {
                 log: Vec::new(),
                 rejected: BTreeMap::new(),
                 steps_lost: 0,
+                plan_latency_us: Vec::new(),
             },
             steps: Assembler::after(window.last_step),
             forecasts: BTreeMap::new(),
@@ -287,7 +288,7 @@ impl Planner {
             optimum: u_next.clone(),
             solve_time_us: solve_us,
         };
-        tracing::debug!(step = plan.step, status = ?status, "plan published");
+        tracing::debug!(step = plan.step, status = ?status, "plan made");
         self.output.plans += 1;
         self.output.log.push(PlanRecord {
             step: next,
