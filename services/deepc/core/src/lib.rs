@@ -42,6 +42,7 @@
 //! [`Model::solve`]). Everything public is re-exported here, at the crate's
 //! root.
 
+pub mod bound_qp;
 mod hankel;
 mod model;
 mod plan;
@@ -50,6 +51,7 @@ mod solve;
 pub use hankel::{DEPENDENT_TOLERANCE, hankel, input_hankel, rank};
 pub use model::Model;
 pub use plan::{Online, Plan, SolveStatus, ratios};
+pub use solve::WarmStart;
 
 /// Why a model cannot be built.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -35,6 +35,8 @@ pub struct Model {
     pub(crate) constraints: DMatrix<f64>,
     /// Upper triangle of the dual Hessian `K D⁻¹ Kᵀ` (CSC); data-only.
     pub(crate) dual_hessian: CscMatrix<f64>,
+    /// The same dual Hessian, dense (for the active-set solver).
+    pub(crate) dual_dense: DMatrix<f64>,
     /// `−I` on the inequality multipliers (they are ≥ 0), CSC.
     pub(crate) dual_bounds: CscMatrix<f64>,
     /// Columns of the data's Hankel matrix.
@@ -124,7 +126,8 @@ impl Model {
         let scaled = DMatrix::from_fn(constraints.nrows(), free, |i, j| {
             constraints[(i, j)] / eigenvalues[j]
         });
-        let dual_hessian = upper_csc(&(&scaled * constraints.transpose()));
+        let dual_dense = &scaled * constraints.transpose();
+        let dual_hessian = upper_csc(&dual_dense);
         let n_c = constraints.nrows();
         let inequalities = n_c - r;
         let dual_bounds = CscMatrix::new_from_triplets(
@@ -146,6 +149,7 @@ impl Model {
             basis,
             constraints,
             dual_hessian,
+            dual_dense,
             dual_bounds,
             columns,
         })

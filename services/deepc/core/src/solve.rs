@@ -36,10 +36,33 @@ struct DualSolution {
     value: f64,
 }
 
+/// The state the active-set solver carries from one upper step to the
+/// next (its warm start), and what its last solve did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct WarmStart {
+    /// The active set of the last certified solve.
+    pub active: Option<Vec<bool>>,
+    /// Linear systems the last solve needed.
+    pub iterations: usize,
+    /// Whether the last solve fell back to Clarabel (not certified).
+    pub fell_back: bool,
+}
+
 impl Model {
     /// Solves for the plan of this step. Never panics: bad inputs give a
     /// plan with a failed status that keeps every vehicle where it is.
     pub fn solve(&self, online: &Online, time_limit_s: f64) -> Plan {
+        self.solve_with(online, time_limit_s, None)
+    }
+
+    /// As [`solve`](Self::solve), the dual solved by the active-set method
+    /// of [`crate::bound_qp`] from `warm` (updated), with Clarabel as the
+    /// fallback when the answer is not certified optimal.
+    pub fn solve_fast(&self, online: &Online, time_limit_s: f64, warm: &mut WarmStart) -> Plan {
+        self.solve_with(online, time_limit_s, Some(warm))
+    }
+
+    fn solve_with(&self, online: &Online, time_limit_s: f64, warm: Option<&mut WarmStart>) -> Plan {
         let r = self.dims.regions;
         let Some((b, y_ini)) = self.known_values(online) else {
             return Plan::stay(r, SolveStatus::Failed);
@@ -50,10 +73,12 @@ impl Model {
         let (q, constant) = self.objective(&ck, &y_ini);
         let (rhs, equalities) = self.constraint_rhs(&ck, &online.empty);
         let dual = self.dual_problem(&q, &rhs);
-        let solution = match self.solve_dual(&dual, equalities, time_limit_s) {
-            Ok(solution) => solution,
-            Err(status) => return Plan::stay(r, status),
-        };
+        let fast = warm.and_then(|warm| self.solve_dual_fast(&dual, equalities, warm));
+        let solution =
+            match fast.map_or_else(|| self.solve_dual(&dual, equalities, time_limit_s), Ok) {
+                Ok(solution) => solution,
+                Err(status) => return Plan::stay(r, status),
+            };
         let (cf, primal_value) = self.primal(&dual, &solution);
         self.plan(&ck, &cf, solution.status, primal_value + constant)
     }
@@ -274,6 +299,34 @@ impl Model {
             status,
             value: solver.solution.obj_val,
             nu: std::mem::take(&mut solver.solution.x),
+        })
+    }
+
+    /// Phase 6 by the active-set method, warm-started from `warm`: the
+    /// solution when certified optimal, `None` (Clarabel's turn) otherwise.
+    fn solve_dual_fast(
+        &self,
+        dual: &DualQp,
+        equalities: usize,
+        warm: &mut WarmStart,
+    ) -> Option<DualSolution> {
+        let qp = crate::bound_qp::BoundQp {
+            hessian: &self.dual_dense,
+            linear: &dual.linear,
+            free: equalities,
+        };
+        let settings = crate::bound_qp::Settings::default();
+        let found = crate::bound_qp::solve(&qp, warm.active.as_deref(), &settings);
+        warm.iterations = found.iterations;
+        warm.fell_back = !found.certified;
+        if !found.certified {
+            return None;
+        }
+        warm.active = Some(found.active);
+        Some(DualSolution {
+            status: SolveStatus::Solved,
+            nu: found.x,
+            value: found.value,
         })
     }
 
