@@ -155,12 +155,12 @@ pub fn solve(qp: &BoundQp<'_>, warm: Option<&[bool]>, settings: &Settings) -> So
             // Leave the bounds whose gradient (with the proximal term) is
             // negative; fix the entries that went below theirs.
             let mut changed = false;
-            for k in 0..bounded {
+            for (k, at_bound) in active.iter_mut().enumerate() {
                 let i = qp.free + k;
                 let gi = g[i] + rho * (x[i] - anchor[i]);
-                let now = if active[k] { gi >= 0.0 } else { x[i] <= 0.0 };
-                if now != active[k] {
-                    active[k] = now;
+                let now = if *at_bound { gi >= 0.0 } else { x[i] <= 0.0 };
+                if now != *at_bound {
+                    *at_bound = now;
                     changed = true;
                 }
             }
@@ -169,9 +169,9 @@ pub fn solve(qp: &BoundQp<'_>, warm: Option<&[bool]>, settings: &Settings) -> So
             }
         }
         // The iterate, projected on the bounds.
-        for k in 0..bounded {
+        for (k, &at_bound) in active.iter().enumerate() {
             let i = qp.free + k;
-            if active[k] || x[i] < 0.0 {
+            if at_bound || x[i] < 0.0 {
                 x[i] = 0.0;
             }
         }

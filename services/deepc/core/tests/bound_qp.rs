@@ -88,9 +88,10 @@ fn clarabel(p: &DMatrix<f64>, c: &[f64], free: usize) -> (SolverStatus, f64) {
         .tol_gap_rel(1e-10)
         .tol_feas(1e-10)
         .build()
-        .unwrap();
+        .expect("Clarabel settings");
     let mut solver =
-        DefaultSolver::new(&hessian, c, &bounds, &vec![0.0; bounded], &cones, settings).unwrap();
+        DefaultSolver::new(&hessian, c, &bounds, &vec![0.0; bounded], &cones, settings)
+            .expect("a Clarabel solver");
     solver.solve();
     (solver.solution.status, solver.solution.obj_val)
 }
