@@ -45,6 +45,7 @@
 pub mod bound_qp;
 mod hankel;
 mod model;
+mod online_data;
 mod plan;
 mod solve;
 

@@ -3,7 +3,7 @@
 //! only (the diagonalized Hessian, the constraint matrix, the dual Hessian).
 
 use clarabel::algebra::CscMatrix;
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DVector};
 
 use crate::hankel::{Blocks, hankel, ordered_cholesky};
 use crate::{DeepcError, Dims, Sample, Weights};
@@ -17,8 +17,6 @@ pub struct Model {
     pub(crate) weights: Weights,
     /// The row blocks of the Hankel matrix (and of L).
     pub(crate) blocks: Blocks,
-    /// L, row-major `rows × rank`: `H = L Q`.
-    pub(crate) l: Vec<f64>,
     /// Rank of H: the coordinates of c.
     pub(crate) rank: usize,
     /// For each coordinate of c, the row that introduced it.
@@ -27,7 +25,7 @@ pub struct Model {
     pub(crate) known_rank: usize,
     /// The Hessian over the free coordinates is `V D Vᵀ`; in `z = Vᵀ c_f`
     /// it is diagonal: `D`.
-    pub(crate) eigenvalues: Vec<f64>,
+    pub(crate) eigenvalues: DVector<f64>,
     /// V (free × free).
     pub(crate) basis: DMatrix<f64>,
     /// K, the constraint matrix in z (row sums of the first step, then
@@ -39,6 +37,9 @@ pub struct Model {
     pub(crate) dual_dense: DMatrix<f64>,
     /// `−I` on the inequality multipliers (they are ≥ 0), CSC.
     pub(crate) dual_bounds: CscMatrix<f64>,
+    /// Blocks of L and data-only terms of the objective, for the online
+    /// phases.
+    pub(crate) online: crate::online_data::OnlineData,
     /// Columns of the data's Hankel matrix.
     pub columns: usize,
 }
@@ -89,13 +90,10 @@ impl Model {
         }
         // (nalgebra cannot diagonalize an empty matrix: degenerate data.)
         let (basis, eigenvalues) = if free == 0 {
-            (DMatrix::zeros(0, 0), Vec::new())
+            (DMatrix::zeros(0, 0), DVector::zeros(0))
         } else {
             let eigen = hess.symmetric_eigen();
-            (
-                eigen.eigenvectors,
-                eigen.eigenvalues.iter().copied().collect(),
-            )
+            (eigen.eigenvectors, eigen.eigenvalues)
         };
         // Constraint rows over c_f, then times V.
         let mut rows_cf = Vec::new();
@@ -137,11 +135,14 @@ impl Model {
             (r..n_c).collect(),
             vec![-1.0; inequalities],
         );
+        let online = crate::online_data::OnlineData::new(
+            &compact, rank, &pivots, known_rank, &blocks, dims, &weights,
+        );
         Ok(Self {
+            online,
             dims,
             weights,
             blocks,
-            l: compact,
             rank,
             pivots,
             known_rank,
@@ -163,11 +164,6 @@ impl Model {
     /// Free coordinates of the online QP.
     pub fn free(&self) -> usize {
         self.rank - self.known_rank
-    }
-
-    /// Row `i` of L.
-    pub(crate) fn row(&self, i: usize) -> &[f64] {
-        &self.l[i * self.rank..(i + 1) * self.rank]
     }
 }
 

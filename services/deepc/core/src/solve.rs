@@ -12,6 +12,8 @@ use clarabel::solver::{
     SolverStatus as ClarabelStatus, SupportedConeT,
 };
 
+use nalgebra::DVector;
+
 use crate::{Model, Online, Plan, SolveStatus, ratios};
 
 /// The dual QP of one step, `min ½ νᵀ K D⁻¹ Kᵀ ν + linearᵀ ν` with
@@ -19,9 +21,9 @@ use crate::{Model, Online, Plan, SolveStatus, ratios};
 /// primal optimum is recovered with.
 struct DualQp {
     /// `q_z = Vᵀ q`: the primal linear term in z.
-    q_z: Vec<f64>,
+    q_z: DVector<f64>,
     /// `D⁻¹ q_z`.
-    q_scaled: Vec<f64>,
+    q_scaled: DVector<f64>,
     /// `K D⁻¹ q_z + b`, one entry per constraint.
     linear: Vec<f64>,
 }
@@ -80,7 +82,7 @@ impl Model {
                 Err(status) => return Plan::stay(r, status),
             };
         let (cf, primal_value) = self.primal(&dual, &solution);
-        self.plan(&ck, &cf, solution.status, primal_value + constant)
+        self.plan(&rhs, &cf, solution.status, primal_value + constant)
     }
 
     /// Phase 1, the known right-hand side: `(u_ini, w̃_ini, ŵ)` in row order,
@@ -130,95 +132,57 @@ impl Model {
         Some((b, y_ini))
     }
 
-    /// Phase 2, the known coordinates `c_k` of c, by forward substitution
-    /// in the known rows `L_k c = b`. A dependent known row adds no
-    /// coordinate but must agree with the earlier ones; `None` when one does
-    /// not (the past and the forecast contradict the data: infeasible).
-    fn known_coordinates(&self, b: &[f64]) -> Option<Vec<f64>> {
+    /// Phase 2, the known coordinates `c_k` of c: the rows that introduced
+    /// them form a lower-triangular system; every other known row is a
+    /// combination of them and must agree (within 1e-6) with its value;
+    /// `None` when one does not (the past and the forecast contradict the
+    /// data: infeasible).
+    fn known_coordinates(&self, b: &[f64]) -> Option<DVector<f64>> {
+        let data = &self.online;
         let kr = self.known_rank;
-        let mut ck = vec![0.0; kr];
-        let mut next = 0;
-        for (i, &bi) in b.iter().enumerate() {
-            let row = self.row(i);
-            let dot: f64 = (0..next).map(|t| row[t] * ck[t]).sum();
-            if next < kr && self.pivots[next] == i {
-                ck[next] = (bi - dot) / row[next];
-                next += 1;
-            } else if (bi - dot).abs() > 1e-6 * (bi.abs() + 1.0) {
-                return None;
-            }
-        }
-        Some(ck)
-    }
-
-    /// Row `i` of `H g = L c` split into what the known coordinates give
-    /// (`L_{i,k} · c_k`) and the coefficients of the free ones.
-    fn split<'a>(&'a self, ck: &[f64], i: usize) -> (f64, &'a [f64]) {
-        let kr = self.known_rank;
-        let row = self.row(i);
-        let fixed: f64 = row[..kr].iter().zip(ck).map(|(a, c)| a * c).sum();
-        (fixed, &row[kr..])
+        let at_pivots = DVector::from_fn(kr, |k, _| b[self.pivots[k]]);
+        let ck = data.pivot_rows.solve_lower_triangular(&at_pivots)?;
+        let predicted = &data.dependent_rows * &ck;
+        let agrees = data
+            .dependent
+            .iter()
+            .zip(predicted.iter())
+            .all(|(&i, &p)| (b[i] - p).abs() <= 1e-6 * (b[i].abs() + 1.0));
+        agrees.then_some(ck)
     }
 
     /// Phase 3, the objective over the free coordinates `c_f`: its linear
-    /// term q and its constant, from the costs of u_f and y_f, the slack
-    /// `λ_y‖Y_p g − y_ini‖²` and `λ_g‖c_k‖²` (the Hessian is data-only, in
-    /// the model).
-    fn objective(&self, ck: &[f64], y_ini: &[f64]) -> (Vec<f64>, f64) {
-        let d = self.dims;
-        let r = d.regions;
-        let m = d.m();
-        let mut q = vec![0.0; self.free()];
-        let mut constant = self.weights.lambda_g * ck.iter().map(|c| c * c).sum::<f64>();
-        let mut add = |coef: f64, i: usize, q: &mut Vec<f64>| {
-            let (fixed, a) = self.split(ck, i);
-            constant += coef * fixed;
-            for (qx, ax) in q.iter_mut().zip(a) {
-                *qx += coef * ax;
-            }
-        };
-        for step in 0..d.horizon {
-            for c in 0..m {
-                add(self.weights.r[c], self.blocks.uf.0 + step * m + c, &mut q);
-            }
-            for c in 0..r {
-                add(
-                    -self.weights.alpha * self.weights.q[c],
-                    self.blocks.yf.0 + step * r + c,
-                    &mut q,
-                );
-            }
-        }
-        for (k, &yi) in y_ini.iter().enumerate() {
-            let (fixed, a) = self.split(ck, self.blocks.yp.0 + k);
-            let residual = fixed - yi;
-            constant += self.weights.lambda_y * residual * residual;
-            for (qx, ax) in q.iter_mut().zip(a) {
-                *qx += 2.0 * self.weights.lambda_y * residual * ax;
-            }
-        }
+    /// term q and its constant, from the costs of u_f and y_f (data-only
+    /// through L), the slack `λ_y‖Y_p g − y_ini‖²` and `λ_g‖c_k‖²` (the
+    /// Hessian is data-only, in the model).
+    fn objective(&self, ck: &DVector<f64>, y_ini: &[f64]) -> (DVector<f64>, f64) {
+        let data = &self.online;
+        let lambda_y = self.weights.lambda_y;
+        let residual = &data.past_y_known * ck - DVector::from_column_slice(y_ini);
+        let q = &data.cost_free + data.past_y_free.tr_mul(&residual) * (2.0 * lambda_y);
+        let constant = self.weights.lambda_g * ck.norm_squared()
+            + data.cost_known.dot(ck)
+            + lambda_y * residual.norm_squared();
         (q, constant)
     }
 
     /// Phase 4, the right-hand side of the constraints (their matrix K is
     /// data-only, in the model): the first step's row sums equal to the
     /// empty vehicles `empty` (an equality each, counted in the second
-    /// value), then u_f ≥ 0 and y_f ≥ 0.
-    fn constraint_rhs(&self, ck: &[f64], empty: &[f64]) -> (Vec<f64>, usize) {
+    /// value), then u_f ≥ 0 and y_f ≥ 0, whose right-hand sides are the
+    /// future rows' values through the known coordinates.
+    fn constraint_rhs(&self, ck: &DVector<f64>, empty: &[f64]) -> (DVector<f64>, usize) {
         let r = self.dims.regions;
-        let mut rhs = Vec::with_capacity(self.constraints.nrows());
+        let fixed = &self.online.future_known * ck;
         // `empty` has one entry per region (checked by `known_values`).
-        for (i, &e) in empty.iter().enumerate() {
-            let fixed_sum: f64 = (0..r)
-                .map(|j| self.split(ck, self.blocks.uf.0 + i * r + j).0)
-                .sum();
-            rhs.push(e - fixed_sum);
-        }
-        let equalities = rhs.len();
-        for i in (self.blocks.uf.0..self.blocks.uf.1).chain(self.blocks.yf.0..self.blocks.yf.1) {
-            rhs.push(self.split(ck, i).0);
-        }
-        (rhs, equalities)
+        let rhs = DVector::from_fn(r + fixed.len(), |i, _| {
+            if i < r {
+                empty[i] - fixed.rows(i * r, r).sum()
+            } else {
+                fixed[i - r]
+            }
+        });
+        (rhs, r)
     }
 
     /// Phase 5, the dual QP, exact for this convex QP (strong duality) and
@@ -226,28 +190,14 @@ impl Model {
     ///   min ½ νᵀ K D⁻¹ Kᵀ ν + (K D⁻¹ q + b)ᵀ ν,   z = −D⁻¹ (q + Kᵀ ν),
     /// and the primal optimum is minus the dual one, less ½ qᵀ D⁻¹ q. Its
     /// Hessian is data-only; this builds the linear term, with q in z.
-    fn dual_problem(&self, q: &[f64], rhs: &[f64]) -> DualQp {
-        let free = self.free();
-        let q_z: Vec<f64> = (0..free)
-            .map(|k| (0..free).map(|x| self.basis[(x, k)] * q[x]).sum())
-            .collect();
-        let q_scaled: Vec<f64> = q_z
-            .iter()
-            .zip(&self.eigenvalues)
-            .map(|(q, d)| q / d)
-            .collect();
-        let linear: Vec<f64> = (0..rhs.len())
-            .map(|i| {
-                (0..free)
-                    .map(|k| self.constraints[(i, k)] * q_scaled[k])
-                    .sum::<f64>()
-                    + rhs[i]
-            })
-            .collect();
+    fn dual_problem(&self, q: &DVector<f64>, rhs: &DVector<f64>) -> DualQp {
+        let q_z = self.basis.tr_mul(q);
+        let q_scaled = q_z.component_div(&self.eigenvalues);
+        let linear = &self.constraints * &q_scaled + rhs;
         DualQp {
             q_z,
             q_scaled,
-            linear,
+            linear: linear.iter().copied().collect(),
         }
     }
 
@@ -332,57 +282,36 @@ impl Model {
 
     /// Phase 7, the primal optimum from the dual one: `z = −D⁻¹(q + Kᵀ ν)`,
     /// then `c_f = V z`, and the primal objective without its constant.
-    fn primal(&self, dual: &DualQp, solution: &DualSolution) -> (Vec<f64>, f64) {
-        let free = self.free();
-        let n_c = dual.linear.len();
-        let nu = &solution.nu;
-        let z: Vec<f64> = (0..free)
-            .map(|k| {
-                -(dual.q_z[k]
-                    + (0..n_c)
-                        .map(|i| self.constraints[(i, k)] * nu[i])
-                        .sum::<f64>())
-                    / self.eigenvalues[k]
-            })
-            .collect();
-        let quadratic: f64 = dual
-            .q_z
-            .iter()
-            .zip(&dual.q_scaled)
-            .map(|(q, s)| q * s)
-            .sum();
+    fn primal(&self, dual: &DualQp, solution: &DualSolution) -> (DVector<f64>, f64) {
+        let nu = DVector::from_column_slice(&solution.nu);
+        let z = -(&dual.q_z + self.constraints.tr_mul(&nu)).component_div(&self.eigenvalues);
+        let quadratic = dual.q_z.dot(&dual.q_scaled);
         let primal_value = -(solution.value + 0.5 * quadratic);
-        let cf: Vec<f64> = (0..free)
-            .map(|x| (0..free).map(|k| self.basis[(x, k)] * z[k]).sum())
-            .collect();
-        (cf, primal_value)
+        (&self.basis * z, primal_value)
     }
 
-    /// Phase 8, the plan: u_f and y_f of the optimum `c = (c_k, c_f)`
-    /// (clipped at 0 against rounding), its `objective`, the floored
-    /// transfers of the first step and the ratios. A failed plan when the
-    /// numbers are not finite.
-    fn plan(&self, ck: &[f64], cf: &[f64], status: SolveStatus, objective: f64) -> Plan {
+    /// Phase 8, the plan: u_f and y_f of the optimum `c = (c_k, c_f)` (their
+    /// values through the known coordinates are the inequalities' right-hand
+    /// sides `rhs`; clipped at 0 against rounding), its `objective`, the
+    /// floored transfers of the first step and the ratios. A failed plan
+    /// when the numbers are not finite.
+    fn plan(
+        &self,
+        rhs: &DVector<f64>,
+        cf: &DVector<f64>,
+        status: SolveStatus,
+        objective: f64,
+    ) -> Plan {
         let d = self.dims;
         let r = d.regions;
         let m = d.m();
-        let value = |i: usize| -> f64 {
-            let (fixed, a) = self.split(ck, i);
-            fixed + a.iter().zip(cf).map(|(x, c)| x * c).sum::<f64>()
-        };
+        let future = rhs.rows(r, rhs.len() - r) + &self.online.future_free * cf;
         let optimum: Vec<Vec<f64>> = (0..d.horizon)
-            .map(|s| {
-                (0..m)
-                    .map(|c| value(self.blocks.uf.0 + s * m + c).max(0.0))
-                    .collect()
-            })
+            .map(|s| (0..m).map(|c| future[s * m + c].max(0.0)).collect())
             .collect();
+        let y0 = d.horizon * m;
         let predicted_y = (0..d.horizon)
-            .map(|s| {
-                (0..r)
-                    .map(|c| value(self.blocks.yf.0 + s * r + c).max(0.0))
-                    .collect()
-            })
+            .map(|s| (0..r).map(|c| future[y0 + s * r + c].max(0.0)).collect())
             .collect();
         if !objective.is_finite() || optimum.iter().flatten().any(|x| !x.is_finite()) {
             return Plan::stay(r, SolveStatus::Failed);
