@@ -9,30 +9,16 @@ use amod_deepc::{PlannerConfig, PlannerMode};
 use amod_proto::Keys;
 use amod_proto::v1::{RegionReport, Tick, TransferPlan};
 
+mod common;
+
 const R: usize = 2;
 
 fn tick(step: u64) -> Tick {
-    Tick {
-        seq: step * 20,
-        sim_time_ms: step * 600_000,
-        lower_due: true,
-        upper_due: true,
-        upper_step: step,
-        run_seed: 3,
-        lockstep: false,
-        warmup: false,
-    }
+    common::upper_tick(step, false)
 }
 
 fn report(step: u64, region: u32) -> RegionReport {
-    RegionReport {
-        step,
-        region,
-        empty_vehicles: 10,
-        requests_from: 5,
-        requests_to: 5,
-        answered: 4,
-    }
+    common::report(step, region, 10)
 }
 
 async fn next_plan(plans: &mut Subscription<TransferPlan>) -> u64 {

@@ -6,6 +6,8 @@ use amod_bus::Rejections;
 use amod_deepc::{Action, Planner, PlannerConfig, PlannerMode, Window};
 use amod_proto::v1::{RegionReport, SolverStatus, Tick, TransferPlan};
 
+mod common;
+
 const R: usize = 2;
 
 fn config() -> PlannerConfig {
@@ -21,27 +23,11 @@ fn config() -> PlannerConfig {
 }
 
 fn tick(step: u64, lockstep: bool) -> Tick {
-    Tick {
-        seq: step * 20,
-        sim_time_ms: step * 600_000,
-        lower_due: true,
-        upper_due: true,
-        upper_step: step,
-        run_seed: 3,
-        lockstep,
-        warmup: false,
-    }
+    common::upper_tick(step, lockstep)
 }
 
 fn report(step: u64, region: u32) -> RegionReport {
-    RegionReport {
-        step,
-        region,
-        empty_vehicles: 10 + region,
-        requests_from: 5,
-        requests_to: 5,
-        answered: 4,
-    }
+    common::report(step, region, 10 + region)
 }
 
 fn plans(actions: &[Action]) -> Vec<&TransferPlan> {

@@ -14,6 +14,8 @@ use amod_proto::v1::{DemandForecast, RegionReport, SolverStatus, Tick, TransferP
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+mod common;
+
 const R: usize = 2;
 
 fn steps(n: usize) -> Vec<Step> {
@@ -232,24 +234,8 @@ fn a_lost_forecast_gives_a_failed_plan_in_live_mode_only() {
         warmup_only: false,
         wall_clock: None,
     };
-    let report = |step: u64, region: u32| RegionReport {
-        step,
-        region,
-        empty_vehicles: 10,
-        requests_from: 5,
-        requests_to: 5,
-        answered: 4,
-    };
-    let tick = |step: u64, lockstep: bool| Tick {
-        seq: step * 20,
-        sim_time_ms: step * 600_000,
-        lower_due: true,
-        upper_due: true,
-        upper_step: step,
-        run_seed: 3,
-        lockstep,
-        warmup: false,
-    };
+    let report = |step: u64, region: u32| common::report(step, region, 10);
+    let tick = common::upper_tick;
     let plans = |actions: Vec<Action>| -> Vec<TransferPlan> {
         actions
             .into_iter()
