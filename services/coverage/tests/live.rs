@@ -8,58 +8,27 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use amod_bus::{Rejections, Shutdown, Subscription, ZenohArgs};
-use amod_city::{City, Scenario};
+use amod_city::City;
 use amod_coverage::{NodeConfig, NodeStats};
 use amod_proto::Keys;
 use amod_proto::v1::{
-    self, RegionReport, RegionVehicles, RequestEvents, SolverStatus, TargetBatch, Tick,
-    TransferPlan, VehicleState,
+    self, RegionReport, RegionVehicles, RequestEvents, TargetBatch, Tick, TransferPlan,
+    VehicleState,
 };
+
+mod common;
 
 const REGION: u32 = 0;
 
-fn city() -> Arc<City> {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenarios/builtin.toml");
-    let scenario = Scenario::read(std::path::Path::new(path)).unwrap_or_else(|e| panic!("{e}"));
-    match City::load(&scenario, None) {
-        Ok(c) => Arc::new(c),
-        Err(e) => panic!("{e}"),
-    }
-}
+use common::city;
 
 fn tick(seq: u64, upper_step: u64) -> Tick {
-    Tick {
-        seq,
-        sim_time_ms: seq * 30_000,
-        lower_due: true,
-        upper_due: upper_step != 0,
-        upper_step,
-        run_seed: 5,
-        lockstep: false,
-        warmup: false,
-    }
+    common::tick(seq, upper_step, false)
 }
 
 /// A plan for `step` sending every empty vehicle of region 0 to region 1.
 fn plan(step: u64, regions: usize) -> TransferPlan {
-    let mut transfers = vec![0.0; regions * regions];
-    let mut ratios = vec![0.0; regions * regions];
-    for i in 0..regions {
-        ratios[i * regions + i] = 1.0;
-    }
-    transfers[1] = 100.0;
-    ratios[0] = 0.0;
-    ratios[1] = 1.0;
-    TransferPlan {
-        step,
-        regions: regions as u32,
-        transfers,
-        ratios,
-        status: SolverStatus::Solved as i32,
-        objective: 0.0,
-        optimum: vec![0.0; regions * regions],
-        solve_time_us: 1,
-    }
+    common::plan(step, regions, 100.0, 1.0)
 }
 
 /// A region node of region 0, on a session of its own, once it is up.

@@ -5,20 +5,18 @@
 use std::sync::Arc;
 
 use amod_bus::Rejections;
-use amod_city::{City, Scenario};
+use amod_city::City;
 use amod_coverage::{NodeConfig, Output, RegionNode};
 use amod_proto::v1::{
-    RegionReport, RegionVehicles, RequestEvent, RequestEventKind, RequestEvents, SolverStatus,
-    TargetBatch, TargetReason, Tick, TransferPlan, VehicleState, VehicleStatus,
+    RegionReport, RegionVehicles, RequestEvent, RequestEventKind, RequestEvents, TargetBatch,
+    TargetReason, Tick, TransferPlan, VehicleState, VehicleStatus,
 };
+
+mod common;
 
 const REGION: u32 = 0;
 
-fn city() -> Arc<City> {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenarios/builtin.toml");
-    let scenario = Scenario::read(std::path::Path::new(path)).expect("builtin scenario");
-    Arc::new(City::load(&scenario, None).expect("builtin city"))
-}
+use common::{city, tick};
 
 fn node(city: &Arc<City>, expect_plan: bool) -> RegionNode {
     let config = NodeConfig {
@@ -31,20 +29,6 @@ fn node(city: &Arc<City>, expect_plan: bool) -> RegionNode {
         wall_clock: None,
     };
     RegionNode::new(city.clone(), config, Rejections::default()).expect("region 0 exists")
-}
-
-/// Tick `seq`; an upper tick ending step `upper_step` when that is not 0.
-fn tick(seq: u64, upper_step: u64, lockstep: bool) -> Tick {
-    Tick {
-        seq,
-        sim_time_ms: seq * 30_000,
-        lower_due: true,
-        upper_due: upper_step != 0,
-        upper_step,
-        run_seed: 5,
-        lockstep,
-        warmup: false,
-    }
 }
 
 /// The wire id of the `k`-th node of `region`.
@@ -107,22 +91,7 @@ fn events(city: &City, seq: u64) -> RequestEvents {
 
 /// A solved plan for `step` sending `count` vehicles from region 0 to 1.
 fn plan(step: u64, regions: usize, count: f64) -> TransferPlan {
-    let mut transfers = vec![0.0; regions * regions];
-    let mut ratios = vec![0.0; regions * regions];
-    for i in 0..regions {
-        ratios[i * regions + i] = 1.0;
-    }
-    transfers[1] = count;
-    TransferPlan {
-        step,
-        regions: regions as u32,
-        transfers,
-        ratios,
-        status: SolverStatus::Solved as i32,
-        objective: 0.0,
-        optimum: vec![0.0; regions * regions],
-        solve_time_us: 1,
-    }
+    common::plan(step, regions, count, 0.0)
 }
 
 /// Feeds tick `seq` whole (tick last) and returns the outputs.
