@@ -48,6 +48,8 @@ pub struct WarmStart {
     pub iterations: usize,
     /// Whether the last solve fell back to Clarabel (not certified).
     pub fell_back: bool,
+    /// The active-set method's settings (its tolerance, its limits).
+    pub settings: crate::bound_qp::Settings,
 }
 
 impl Model {
@@ -265,8 +267,7 @@ impl Model {
             linear: &dual.linear,
             free: equalities,
         };
-        let settings = crate::bound_qp::Settings::default();
-        let found = crate::bound_qp::solve(&qp, warm.active.as_deref(), &settings);
+        let found = crate::bound_qp::solve(&qp, warm.active.as_deref(), &warm.settings);
         warm.iterations = found.iterations;
         warm.fell_back = !found.certified;
         if !found.certified {

@@ -141,3 +141,69 @@ fn infeasible_and_degenerate_inputs_give_failed_plans() {
     bad[3].u[0] = f64::INFINITY;
     assert!(Model::new(&bad, d, weights()).is_err());
 }
+
+#[test]
+fn the_active_set_path_matches_clarabel_and_falls_back_when_it_cannot_certify() {
+    let d = Dims {
+        regions: R,
+        t_ini: 4,
+        horizon: 3,
+    };
+    for seed in 0..3 {
+        let data = data(300, seed);
+        let model = Model::new(&data, d, weights()).unwrap_or_else(|e| panic!("{e}"));
+        // Consecutive steps, warm-started one from the other.
+        let mut warm = amod_deepc_core::WarmStart::default();
+        for at in 100..130 {
+            let on = synthetic::online_at(&data, at, d);
+            let reference = model.solve(&on, 10.0);
+            let fast = model.solve_fast(&on, 10.0, &mut warm);
+            assert_eq!(reference.status, SolveStatus::Solved);
+            assert!(!warm.fell_back, "seed {seed} at {at}: not certified");
+            assert_eq!(fast.status, SolveStatus::Solved);
+            let gap = (fast.objective - reference.objective).abs();
+            assert!(
+                gap <= 1e-7 * reference.objective.abs().max(1.0),
+                "seed {seed} at {at}: {} against Clarabel's {}",
+                fast.objective,
+                reference.objective
+            );
+            for i in 0..R {
+                let sum: f64 = fast.optimum[0][i * R..(i + 1) * R].iter().sum();
+                assert!((sum - on.empty[i]).abs() < 1e-6 * (1.0 + on.empty[i]));
+            }
+        }
+        // A tolerance no answer meets: the step falls back to Clarabel and
+        // gives its plan exactly.
+        let on = synthetic::online_at(&data, 60, d);
+        let mut never = amod_deepc_core::WarmStart::default();
+        never.settings.tolerance = -1.0;
+        let fallback = model.solve_fast(&on, 10.0, &mut never);
+        assert!(never.fell_back);
+        assert_eq!(fallback, model.solve(&on, 10.0));
+    }
+}
+
+#[test]
+fn the_active_set_path_gives_todays_statuses_on_bad_inputs() {
+    let d = Dims {
+        regions: R,
+        t_ini: 4,
+        horizon: 3,
+    };
+    let data = data(300, 9);
+    let model = Model::new(&data, d, weights()).unwrap_or_else(|e| panic!("{e}"));
+    let mut negative = synthetic::online_at(&data, 60, d);
+    negative.empty = vec![-5.0, 3.0];
+    let mut nan = synthetic::online_at(&data, 60, d);
+    nan.past[1].y[0] = f64::NAN;
+    let mut short = synthetic::online_at(&data, 60, d);
+    short.forecast.pop();
+    for on in [negative, nan, short] {
+        let mut warm = amod_deepc_core::WarmStart::default();
+        let fast = model.solve_fast(&on, 10.0, &mut warm);
+        assert_eq!(fast.status, model.solve(&on, 10.0).status);
+        assert!(!fast.status.is_usable());
+        assert_eq!(fast.transfers, vec![0.0; 4]);
+    }
+}
