@@ -33,6 +33,10 @@ pub struct Args {
     /// instead of the `forecast` topic.
     #[arg(long)]
     pub history_forecast: bool,
+    /// What solves the dual QP at every step: `clarabel` (the reference) or
+    /// `active-set` (certified, warm-started, falling back to Clarabel).
+    #[arg(long, value_enum, default_value = "clarabel", value_name = "SOLVER")]
+    pub solver: crate::DualSolver,
     /// Keep the rolling window in FILE, and resume from it at start.
     #[arg(long, value_name = "FILE")]
     pub window: Option<PathBuf>,
@@ -60,6 +64,7 @@ impl Args {
                     .with_context(|| {
                         format!("cannot build the DeePC model from {}", path.display())
                     })?;
+            settings.solver = self.solver;
             if self.history_forecast {
                 settings.forecast = ForecastSource::History;
             } else if node.wall_clock.is_some() {

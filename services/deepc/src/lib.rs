@@ -103,6 +103,21 @@ pub struct DeepcSettings {
     pub window_file: Option<PathBuf>,
     /// Where the forecast `ŵ` comes from.
     pub forecast: ForecastSource,
+    /// What solves the dual of each step's QP.
+    pub solver: DualSolver,
+}
+
+/// What solves the dual of each step's QP (docs/deepc.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum DualSolver {
+    /// Clarabel, an interior-point method (the reference).
+    #[default]
+    #[value(name = "clarabel")]
+    Clarabel,
+    /// The certified active-set method, warm-started from the previous
+    /// step, with Clarabel as the fallback.
+    #[value(name = "active-set")]
+    ActiveSet,
 }
 
 /// Where the DeePC node takes its demand forecast from.
@@ -207,6 +222,7 @@ impl DeepcSettings {
             time_limit_s: 5.0,
             window_file,
             forecast: ForecastSource::Published,
+            solver: DualSolver::Clarabel,
         })
     }
 }
@@ -268,6 +284,8 @@ pub struct PlannerOutput {
     /// solve, and for a step completed by a late forecast, the wait).
     /// Measured by [`run`]; empty for a planner driven without it.
     pub plan_latency_us: Vec<(u64, u64)>,
+    /// Steps the active-set solver could not certify, solved by Clarabel.
+    pub fallbacks: u64,
 }
 
 /// Random ratios for region `i`: stay with probability `1 − s`,
@@ -379,6 +397,7 @@ pub async fn run(
             plans = output.plans,
             latency_median_ms = *median as f64 / 1000.0,
             latency_max_ms = *max as f64 / 1000.0,
+            fallbacks = output.fallbacks,
             "upper-layer node down"
         );
     }

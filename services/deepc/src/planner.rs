@@ -50,6 +50,8 @@ pub struct Planner {
     /// live mode can a report or a forecast be lost for good.
     live: bool,
     output: PlannerOutput,
+    /// The active-set solver's warm start, from step to step.
+    warm: amod_deepc_core::WarmStart,
     rejections: Rejections,
 }
 
@@ -66,7 +68,9 @@ impl Planner {
                 rejected: BTreeMap::new(),
                 steps_lost: 0,
                 plan_latency_us: Vec::new(),
+                fallbacks: 0,
             },
+            warm: amod_deepc_core::WarmStart::default(),
             steps: Assembler::after(window.last_step),
             forecasts: BTreeMap::new(),
             warmup_at: BTreeMap::new(),
@@ -268,7 +272,9 @@ impl Planner {
                         crate::history_forecast(&window.past, r, settings.horizon, next)
                     }
                 };
-                deepc_plan(settings, &window.past, &forecast, &e)
+                let plan = deepc_plan(settings, &window.past, &forecast, &e, &mut self.warm);
+                self.output.fallbacks += u64::from(self.warm.fell_back);
+                plan
             }
         };
         if matches!(self.config.mode, PlannerMode::Random) {

@@ -3,8 +3,8 @@
 use amod_deepc_core::Online;
 use amod_proto::v1::{self, DemandForecast};
 
-use crate::DeepcSettings;
 use crate::data::Step;
+use crate::{DeepcSettings, DualSolver};
 
 /// A plan's parts: `(θ, u*, status, solve µs)`.
 pub(crate) type PlanParts = (Vec<f64>, Vec<f64>, v1::SolverStatus, u64);
@@ -27,6 +27,7 @@ pub(crate) fn deepc_plan(
     past: &[Step],
     forecast: &DemandForecast,
     e: &[f64],
+    warm: &mut amod_deepc_core::WarmStart,
 ) -> PlanParts {
     let r = e.len();
     let stay = |status| {
@@ -54,7 +55,13 @@ pub(crate) fn deepc_plan(
         empty: e.to_vec(),
     };
     let started = std::time::Instant::now();
-    let plan = settings.model.solve(&online, settings.time_limit_s);
+    warm.fell_back = false;
+    let plan = match settings.solver {
+        DualSolver::Clarabel => settings.model.solve(&online, settings.time_limit_s),
+        DualSolver::ActiveSet => settings
+            .model
+            .solve_fast(&online, settings.time_limit_s, warm),
+    };
     let solve_us = started.elapsed().as_micros() as u64;
     let status = match plan.status {
         amod_deepc_core::SolveStatus::Solved => v1::SolverStatus::Solved,

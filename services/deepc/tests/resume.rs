@@ -78,6 +78,7 @@ fn settings(data: &[Step], window_file: Option<std::path::PathBuf>) -> DeepcSett
         time_limit_s: 10.0,
         window_file,
         forecast: amod_deepc::ForecastSource::Published,
+        solver: amod_deepc::DualSolver::Clarabel,
     }
 }
 

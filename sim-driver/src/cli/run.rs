@@ -62,6 +62,11 @@ pub struct RunArgs {
     /// mean of the last T_ini steps, from the past only).
     #[arg(long, default_value = "oracle", value_parser = parse_forecast, value_name = "KIND")]
     forecast: ForecastChoice,
+    /// What solves DeePC's dual QP at every step: `clarabel` (the
+    /// interior-point reference) or `active-set` (the certified active-set
+    /// method, warm-started, falling back to Clarabel; docs/deepc.md).
+    #[arg(long, value_enum, default_value = "clarabel", value_name = "SOLVER")]
+    deepc_solver: amod_deepc::DualSolver,
     /// What controls the fleet during the warm-up before the evaluation
     /// window: `collection`, the data-collection policy (random transfer
     /// ratios and coverage), identical for every policy; or `idle`, nothing.
@@ -158,6 +163,7 @@ pub async fn run(args: &RunArgs) -> anyhow::Result<()> {
         if args.forecast == ForecastChoice::History {
             settings.forecast = amod_deepc::ForecastSource::History;
         }
+        settings.solver = args.deepc_solver;
         Some(settings)
     } else {
         None
