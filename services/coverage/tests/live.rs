@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use amod_bus::{Rejections, Shutdown, Subscription, ZenohArgs};
 use amod_city::City;
-use amod_coverage::{NodeConfig, NodeStats};
+use amod_coverage::NodeStats;
 use amod_proto::Keys;
 use amod_proto::v1::{
     self, RegionReport, RegionVehicles, RequestEvents, TargetBatch, Tick, TransferPlan,
@@ -57,15 +57,7 @@ async fn start_node(city: &Arc<City>, tag: &str, expect_plan: bool) -> Node {
         .await
         .unwrap_or_else(|e| panic!("{e}"));
     let (trigger, shutdown) = Shutdown::new();
-    let config = NodeConfig {
-        fleet,
-        region: REGION,
-        coverage: true,
-        expect_plan,
-        radius_s: 300.0,
-        warmup_only: false,
-        wall_clock: None,
-    };
+    let config = common::config(fleet, expect_plan);
     let handle = tokio::spawn(amod_coverage::run(
         session.clone(),
         city.clone(),

@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use amod_bus::Rejections;
 use amod_city::City;
-use amod_coverage::{NodeConfig, Output, RegionNode};
+use amod_coverage::{Output, RegionNode};
 use amod_proto::v1::{
     RegionReport, RegionVehicles, RequestEvent, RequestEventKind, RequestEvents, TargetBatch,
     TargetReason, Tick, TransferPlan, VehicleState, VehicleStatus,
@@ -19,15 +19,7 @@ const REGION: u32 = 0;
 use common::{city, tick};
 
 fn node(city: &Arc<City>, expect_plan: bool) -> RegionNode {
-    let config = NodeConfig {
-        fleet: "unit".into(),
-        region: REGION,
-        coverage: true,
-        expect_plan,
-        radius_s: 300.0,
-        warmup_only: false,
-        wall_clock: None,
-    };
+    let config = common::config("unit".into(), expect_plan);
     RegionNode::new(city.clone(), config, Rejections::default()).expect("region 0 exists")
 }
 

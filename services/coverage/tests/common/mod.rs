@@ -7,6 +7,7 @@
 use std::sync::Arc;
 
 use amod_city::{City, Scenario};
+use amod_coverage::NodeConfig;
 use amod_proto::v1::{SolverStatus, Tick, TransferPlan};
 
 /// The built-in city.
@@ -52,5 +53,18 @@ pub fn plan(step: u64, regions: usize, count: f64, theta01: f64) -> TransferPlan
         objective: 0.0,
         optimum: vec![0.0; regions * regions],
         solve_time_us: 1,
+    }
+}
+
+/// The configuration of region 0's node with coverage, r = 300 s.
+pub fn config(fleet: String, expect_plan: bool) -> NodeConfig {
+    NodeConfig {
+        fleet,
+        region: 0,
+        coverage: true,
+        expect_plan,
+        radius_s: 300.0,
+        warmup_only: false,
+        wall_clock: None,
     }
 }

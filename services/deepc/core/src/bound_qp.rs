@@ -143,6 +143,8 @@ pub fn solve(qp: &BoundQp<'_>, warm: Option<&[bool]>, settings: &Settings) -> So
     let rho = settings.rho * max_diagonal.max(1e-300);
     let mut x = vec![0.0; n];
     let mut iterations = 0;
+    // The residuals of the last iterate (each costs a product with P).
+    let mut last: Option<Residuals> = None;
     for _ in 0..settings.max_outer {
         let anchor = x.clone();
         for _ in 0..settings.max_inner {
@@ -175,11 +177,14 @@ pub fn solve(qp: &BoundQp<'_>, warm: Option<&[bool]>, settings: &Settings) -> So
                 x[i] = 0.0;
             }
         }
-        if residuals(qp, &x).certifies(settings.tolerance) {
+        let now = residuals(qp, &x);
+        last = Some(now);
+        if now.certifies(settings.tolerance) {
             break;
         }
     }
-    let residuals = residuals(qp, &x);
+    // Without any proximal iteration (max_outer = 0) the origin is judged.
+    let residuals = last.unwrap_or_else(|| residuals(qp, &x));
     Solution {
         value: objective(qp, &x),
         certified: residuals.certifies(settings.tolerance),

@@ -15,6 +15,13 @@ use rand_chacha::ChaCha8Rng;
 
 const R: usize = 2;
 
+/// The test's sizes: T_ini = 4, N = 3.
+const DIMS: Dims = Dims {
+    regions: R,
+    t_ini: 4,
+    horizon: 3,
+};
+
 /// Random but structured data: requests split over origins and
 /// destinations (so Σ w^O = Σ w^D), transfers as random ratios of a
 /// varying number of empty vehicles, answered requests related to both.
@@ -56,11 +63,7 @@ fn weights() -> Weights {
 
 #[test]
 fn reduced_solve_matches_the_full_problem() {
-    let d = Dims {
-        regions: R,
-        t_ini: 4,
-        horizon: 3,
-    };
+    let d = DIMS;
     for seed in 0..3 {
         let data = data(300, seed);
         let model = Model::new(&data, d, weights()).unwrap_or_else(|e| panic!("{e}"));
@@ -100,11 +103,7 @@ fn reduced_solve_matches_the_full_problem() {
 
 #[test]
 fn infeasible_and_degenerate_inputs_give_failed_plans() {
-    let d = Dims {
-        regions: R,
-        t_ini: 4,
-        horizon: 3,
-    };
+    let d = DIMS;
     let data = data(300, 9);
     let model = Model::new(&data, d, weights()).unwrap_or_else(|e| panic!("{e}"));
     // Negative empty vehicles: no u ≥ 0 has those row sums.
@@ -144,11 +143,7 @@ fn infeasible_and_degenerate_inputs_give_failed_plans() {
 
 #[test]
 fn the_active_set_path_matches_clarabel_and_falls_back_when_it_cannot_certify() {
-    let d = Dims {
-        regions: R,
-        t_ini: 4,
-        horizon: 3,
-    };
+    let d = DIMS;
     for seed in 0..3 {
         let data = data(300, seed);
         let model = Model::new(&data, d, weights()).unwrap_or_else(|e| panic!("{e}"));
@@ -186,11 +181,7 @@ fn the_active_set_path_matches_clarabel_and_falls_back_when_it_cannot_certify() 
 
 #[test]
 fn the_active_set_path_gives_todays_statuses_on_bad_inputs() {
-    let d = Dims {
-        regions: R,
-        t_ini: 4,
-        horizon: 3,
-    };
+    let d = DIMS;
     let data = data(300, 9);
     let model = Model::new(&data, d, weights()).unwrap_or_else(|e| panic!("{e}"));
     let mut negative = synthetic::online_at(&data, 60, d);
