@@ -43,16 +43,18 @@
 //! root.
 
 pub mod bound_qp;
+mod fast_path;
 mod hankel;
+mod kernel;
 mod model;
 mod online_data;
 mod plan;
 mod solve;
 
+pub use fast_path::WarmStart;
 pub use hankel::{DEPENDENT_TOLERANCE, hankel, input_hankel, rank};
 pub use model::Model;
 pub use plan::{Online, Plan, SolveStatus, ratios};
-pub use solve::WarmStart;
 
 /// Why a model cannot be built.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

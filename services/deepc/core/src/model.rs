@@ -40,6 +40,9 @@ pub struct Model {
     /// Blocks of L and data-only terms of the objective, for the online
     /// phases.
     pub(crate) online: crate::online_data::OnlineData,
+    /// The composed maps of the fast path (`None`: it falls back to the
+    /// Clarabel path).
+    pub(crate) fast: Option<crate::fast_path::FastData>,
     /// Columns of the data's Hankel matrix.
     pub columns: usize,
 }
@@ -138,7 +141,16 @@ impl Model {
         let online = crate::online_data::OnlineData::new(
             &compact, rank, &pivots, known_rank, &blocks, dims, &weights,
         );
+        let fast = crate::fast_path::FastData::new(
+            &online,
+            &constraints,
+            &basis,
+            &eigenvalues,
+            weights.lambda_y,
+            r,
+        );
         Ok(Self {
+            fast,
             online,
             dims,
             weights,

@@ -38,35 +38,10 @@ struct DualSolution {
     value: f64,
 }
 
-/// The state the active-set solver carries from one upper step to the
-/// next (its warm start), and what its last solve did.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct WarmStart {
-    /// The active set of the last certified solve.
-    pub active: Option<Vec<bool>>,
-    /// Linear systems the last solve needed.
-    pub iterations: usize,
-    /// Whether the last solve fell back to Clarabel (not certified).
-    pub fell_back: bool,
-    /// The active-set method's settings (its tolerance, its limits).
-    pub settings: crate::bound_qp::Settings,
-}
-
 impl Model {
     /// Solves for the plan of this step. Never panics: bad inputs give a
     /// plan with a failed status that keeps every vehicle where it is.
     pub fn solve(&self, online: &Online, time_limit_s: f64) -> Plan {
-        self.solve_with(online, time_limit_s, None)
-    }
-
-    /// As [`solve`](Self::solve), the dual solved by the active-set method
-    /// of [`crate::bound_qp`] from `warm` (updated), with Clarabel as the
-    /// fallback when the answer is not certified optimal.
-    pub fn solve_fast(&self, online: &Online, time_limit_s: f64, warm: &mut WarmStart) -> Plan {
-        self.solve_with(online, time_limit_s, Some(warm))
-    }
-
-    fn solve_with(&self, online: &Online, time_limit_s: f64, warm: Option<&mut WarmStart>) -> Plan {
         let r = self.dims.regions;
         let Some((b, y_ini)) = self.known_values(online) else {
             return Plan::stay(r, SolveStatus::Failed);
@@ -77,12 +52,10 @@ impl Model {
         let (q, constant) = self.objective(&ck, &y_ini);
         let (rhs, equalities) = self.constraint_rhs(&ck, &online.empty);
         let dual = self.dual_problem(&q, &rhs);
-        let fast = warm.and_then(|warm| self.solve_dual_fast(&dual, equalities, warm));
-        let solution =
-            match fast.map_or_else(|| self.solve_dual(&dual, equalities, time_limit_s), Ok) {
-                Ok(solution) => solution,
-                Err(status) => return Plan::stay(r, status),
-            };
+        let solution = match self.solve_dual(&dual, equalities, time_limit_s) {
+            Ok(solution) => solution,
+            Err(status) => return Plan::stay(r, status),
+        };
         let (cf, primal_value) = self.primal(&dual, &solution);
         self.plan(&rhs, &cf, solution.status, primal_value + constant)
     }
@@ -90,7 +63,7 @@ impl Model {
     /// Phase 1, the known right-hand side: `(u_ini, w̃_ini, ŵ)` in row order,
     /// and `y_ini`. `None` when the inputs do not have the model's sizes or
     /// hold a number that is not finite.
-    fn known_values(&self, online: &Online) -> Option<(Vec<f64>, Vec<f64>)> {
+    pub(crate) fn known_values(&self, online: &Online) -> Option<(Vec<f64>, Vec<f64>)> {
         let d = self.dims;
         let r = d.regions;
         let m = d.m();
@@ -254,33 +227,6 @@ impl Model {
         })
     }
 
-    /// Phase 6 by the active-set method, warm-started from `warm`: the
-    /// solution when certified optimal, `None` (Clarabel's turn) otherwise.
-    fn solve_dual_fast(
-        &self,
-        dual: &DualQp,
-        equalities: usize,
-        warm: &mut WarmStart,
-    ) -> Option<DualSolution> {
-        let qp = crate::bound_qp::BoundQp {
-            hessian: &self.dual_dense,
-            linear: &dual.linear,
-            free: equalities,
-        };
-        let found = crate::bound_qp::solve(&qp, warm.active.as_deref(), &warm.settings);
-        warm.iterations = found.iterations;
-        warm.fell_back = !found.certified;
-        if !found.certified {
-            return None;
-        }
-        warm.active = Some(found.active);
-        Some(DualSolution {
-            status: SolveStatus::Solved,
-            nu: found.x,
-            value: found.value,
-        })
-    }
-
     /// Phase 7, the primal optimum from the dual one: `z = −D⁻¹(q + Kᵀ ν)`,
     /// then `c_f = V z`, and the primal objective without its constant.
     fn primal(&self, dual: &DualQp, solution: &DualSolution) -> (DVector<f64>, f64) {
@@ -303,10 +249,21 @@ impl Model {
         status: SolveStatus,
         objective: f64,
     ) -> Plan {
+        let r = self.dims.regions;
+        let future = rhs.rows(r, rhs.len() - r) + &self.online.future_free * cf;
+        self.plan_of_future(future.as_slice(), status, objective)
+    }
+
+    /// The plan from the optimum's future rows `future` (u_f then y_f).
+    pub(crate) fn plan_of_future(
+        &self,
+        future: &[f64],
+        status: SolveStatus,
+        objective: f64,
+    ) -> Plan {
         let d = self.dims;
         let r = d.regions;
         let m = d.m();
-        let future = rhs.rows(r, rhs.len() - r) + &self.online.future_free * cf;
         let optimum: Vec<Vec<f64>> = (0..d.horizon)
             .map(|s| (0..m).map(|c| future[s * m + c].max(0.0)).collect())
             .collect();
