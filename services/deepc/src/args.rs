@@ -37,6 +37,11 @@ pub struct Args {
     /// `active-set` (certified, warm-started, falling back to Clarabel).
     #[arg(long, value_enum, default_value = "clarabel", value_name = "SOLVER")]
     pub solver: crate::DualSolver,
+    /// Append every DeePC instance solved to FILE (JSON lines: the step,
+    /// the past T_ini steps, the forecast, e), emptied at start: the
+    /// fixtures of `cargo bench -p amod-deepc-core` are made this way.
+    #[arg(long, value_name = "FILE")]
+    pub record_instances: Option<PathBuf>,
     /// Keep the rolling window in FILE, and resume from it at start.
     #[arg(long, value_name = "FILE")]
     pub window: Option<PathBuf>,
@@ -65,6 +70,7 @@ impl Args {
                         format!("cannot build the DeePC model from {}", path.display())
                     })?;
             settings.solver = self.solver;
+            settings.instances_file = self.record_instances.clone();
             if self.history_forecast {
                 settings.forecast = ForecastSource::History;
             } else if node.wall_clock.is_some() {

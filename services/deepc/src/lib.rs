@@ -105,6 +105,30 @@ pub struct DeepcSettings {
     pub forecast: ForecastSource,
     /// What solves the dual of each step's QP.
     pub solver: DualSolver,
+    /// Where every instance solved is appended as a JSON line
+    /// ([`Instance`]), for benchmarks and fixtures (none: not recorded).
+    pub instances_file: Option<PathBuf>,
+}
+
+/// The `format` of an instance record's first line (the header: the
+/// model's `dims` and `weights`); every later line is an [`Instance`].
+pub const INSTANCES_FORMAT: &str = "amod-deepc-instances";
+
+/// One DeePC instance as the node solved it: the step planned, the past
+/// `T_ini` recorded steps, the forecast (`N` steps, region after region)
+/// and `e`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Instance {
+    /// The step the plan is for.
+    pub step: u64,
+    /// The last `T_ini` recorded steps, oldest first.
+    pub past: Vec<Step>,
+    /// Forecast `w^O`, `N × R`.
+    pub requests_from: Vec<f64>,
+    /// Forecast `w^D`, `N × R`.
+    pub requests_to: Vec<f64>,
+    /// Empty vehicles per region now.
+    pub empty: Vec<f64>,
 }
 
 /// What solves the dual of each step's QP (docs/deepc.md).
@@ -223,6 +247,7 @@ impl DeepcSettings {
             window_file,
             forecast: ForecastSource::Published,
             solver: DualSolver::Clarabel,
+            instances_file: None,
         })
     }
 }
@@ -262,6 +287,14 @@ pub enum PlannerError {
     /// The fleet name is not a valid key chunk.
     #[error(transparent)]
     Key(#[from] KeyError),
+    /// The instance record cannot be written.
+    #[error("cannot write the instance record {path}: {source}")]
+    Record {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
 }
 
 /// What the node leaves behind.
@@ -344,6 +377,28 @@ pub async fn run(
         PlannerMode::Deepc(settings) => settings.window_file.clone(),
         PlannerMode::Random => None,
     };
+    let instances_file = match &config.mode {
+        PlannerMode::Deepc(settings) => settings.instances_file.clone(),
+        PlannerMode::Random => None,
+    };
+    if let (Some(path), PlannerMode::Deepc(settings)) = (&instances_file, &config.mode) {
+        // A new record for every run of the node, headed by the model's
+        // sizes and weights (the data is the node's --data file).
+        let (dims, weights) = (settings.model.dims(), settings.model.weights());
+        let header = serde_json::json!({
+            "format": INSTANCES_FORMAT,
+            "version": 1,
+            "dims": { "regions": dims.regions, "t_ini": dims.t_ini, "horizon": dims.horizon },
+            "weights": {
+                "alpha": weights.alpha, "q": weights.q, "r": weights.r,
+                "lambda_g": weights.lambda_g, "lambda_y": weights.lambda_y,
+            },
+        });
+        std::fs::write(path, format!("{header}\n")).map_err(|source| PlannerError::Record {
+            path: path.clone(),
+            source,
+        })?;
+    }
     let window = window_file
         .as_deref()
         .and_then(|path| load_window(path, &config.fleet))
@@ -383,6 +438,11 @@ pub async fn run(
                     Action::SaveWindow(window) => {
                         if let Some(path) = &window_file {
                             save_window(path, &window);
+                        }
+                    }
+                    Action::RecordInstance(instance) => {
+                        if let Some(path) = &instances_file {
+                            append_instance(path, &instance);
                         }
                     }
                 }
@@ -425,6 +485,20 @@ fn save_window(path: &std::path::Path, window: &Window) {
         .and_then(|()| std::fs::rename(&tmp, path));
     if let Err(e) = written {
         tracing::warn!(path = %path.display(), error = %e, "cannot save the window");
+    }
+}
+
+/// Appends `instance` to the record at `path` as one JSON line.
+fn append_instance(path: &std::path::Path, instance: &Instance) {
+    use std::io::Write;
+    let written = serde_json::to_string(instance)
+        .map_err(std::io::Error::other)
+        .and_then(|line| {
+            let mut file = std::fs::OpenOptions::new().append(true).open(path)?;
+            writeln!(file, "{line}")
+        });
+    if let Err(e) = written {
+        tracing::warn!(path = %path.display(), error = %e, "cannot record the instance");
     }
 }
 

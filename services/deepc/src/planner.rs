@@ -18,6 +18,9 @@ pub enum Action {
     Publish(TransferPlan),
     /// Keep the rolling window (in the window file, if there is one).
     SaveWindow(Window),
+    /// Append the DeePC instance just solved to the instance record
+    /// ([`DeepcSettings::instances_file`](crate::DeepcSettings)).
+    RecordInstance(Box<crate::Instance>),
 }
 
 /// The region reports of one upper step.
@@ -208,7 +211,7 @@ impl Planner {
             return None;
         }
         let reports = self.steps.take(step)?;
-        Some(self.plan_step(step, &reports.by_region, warmup).into())
+        Some(self.plan_step(step, &reports.by_region, warmup))
     }
 
     /// Records step `step` from its reports and plans step `step + 1`.
@@ -217,7 +220,7 @@ impl Planner {
         step: u64,
         reports: &BTreeMap<u32, RegionReport>,
         warmup: bool,
-    ) -> [Action; 2] {
+    ) -> Vec<Action> {
         let r = self.config.regions;
         let next = step.saturating_add(1);
         let window = &mut self.window;
@@ -263,6 +266,7 @@ impl Planner {
             }
             PlannerMode::Random => None,
         };
+        let mut instance = None;
         let (theta, u_next, status, solve_us) = match deepc {
             None => random_plan(self.seed, next, &e),
             Some(settings) => {
@@ -274,6 +278,15 @@ impl Planner {
                 };
                 let plan = deepc_plan(settings, &window.past, &forecast, &e, &mut self.warm);
                 self.output.fallbacks += u64::from(self.warm.fell_back);
+                if settings.instances_file.is_some() && window.past.len() == settings.t_ini {
+                    instance = Some(Box::new(crate::Instance {
+                        step: next,
+                        past: window.past.clone(),
+                        requests_from: forecast.requests_from.clone(),
+                        requests_to: forecast.requests_to.clone(),
+                        empty: e.clone(),
+                    }));
+                }
                 plan
             }
         };
@@ -303,6 +316,8 @@ impl Planner {
             solve_us,
         });
         window.next_u = Some((u_next, e));
-        [Action::Publish(plan), Action::SaveWindow(window.clone())]
+        let mut actions = vec![Action::Publish(plan), Action::SaveWindow(window.clone())];
+        actions.extend(instance.map(Action::RecordInstance));
+        actions
     }
 }

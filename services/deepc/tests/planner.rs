@@ -35,7 +35,7 @@ fn plans(actions: &[Action]) -> Vec<&TransferPlan> {
         .iter()
         .filter_map(|a| match a {
             Action::Publish(p) => Some(p),
-            Action::SaveWindow(_) => None,
+            _ => None,
         })
         .collect()
 }

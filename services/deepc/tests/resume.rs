@@ -79,6 +79,7 @@ fn settings(data: &[Step], window_file: Option<std::path::PathBuf>) -> DeepcSett
         window_file,
         forecast: amod_deepc::ForecastSource::Published,
         solver: amod_deepc::DualSolver::Clarabel,
+        instances_file: None,
     }
 }
 
@@ -242,7 +243,7 @@ fn a_lost_forecast_gives_a_failed_plan_in_live_mode_only() {
             .into_iter()
             .filter_map(|a| match a {
                 Action::Publish(p) => Some(p),
-                Action::SaveWindow(_) => None,
+                _ => None,
             })
             .collect()
     };
@@ -277,4 +278,72 @@ fn a_lost_forecast_gives_a_failed_plan_in_live_mode_only() {
             );
         }
     }
+}
+
+/// With an instance record asked for, every DeePC step also hands out the
+/// instance it solved, and that instance alone gives the published plan.
+#[test]
+fn a_recorded_instance_reproduces_its_plan() {
+    let data = steps(300);
+    let mut deepc = settings(&data, None);
+    deepc.instances_file = Some(std::env::temp_dir().join("never-written-by-the-planner.jsonl"));
+    let model = deepc.model.clone();
+    let config = PlannerConfig {
+        fleet: "unit".into(),
+        regions: R,
+        scenario: "test".into(),
+        step_s: 600.0,
+        mode: PlannerMode::Deepc(deepc),
+        warmup_only: false,
+        wall_clock: None,
+    };
+    let window = Window {
+        fleet: "unit".into(),
+        last_step: 10,
+        past: data[100..104].to_vec(),
+        next_u: Some((data[104].u.clone(), data[104].e.clone())),
+    };
+    let mut planner = Planner::new(config, window, Rejections::default());
+    let next = &data[105..108];
+    planner.on_forecast(DemandForecast {
+        step: 12,
+        regions: R as u32,
+        horizon: 3,
+        requests_from: next.iter().flat_map(|s| s.w_o.clone()).collect(),
+        requests_to: next.iter().flat_map(|s| s.w_d.clone()).collect(),
+    });
+    planner.on_tick(&common::upper_tick(11, true));
+    planner.on_report(Some(0), common::report(11, 0, 10));
+    let actions = planner.on_report(Some(1), common::report(11, 1, 10));
+    let plan = actions.iter().find_map(|a| match a {
+        Action::Publish(p) => Some(p.clone()),
+        _ => None,
+    });
+    let instance = actions.iter().find_map(|a| match a {
+        Action::RecordInstance(i) => Some(i.clone()),
+        _ => None,
+    });
+    let (Some(plan), Some(instance)) = (plan, instance) else {
+        panic!("a plan and its instance: {actions:?}");
+    };
+    assert_eq!(plan.status, SolverStatus::Solved as i32);
+    assert_eq!(instance.step, 12);
+    assert_eq!(instance.past.len(), 4);
+    assert_eq!(instance.past.last().map(|s| s.step), Some(11));
+    assert_eq!(instance.empty, vec![10.0; R]);
+    let online = amod_deepc_core::Online {
+        past: instance.past.iter().map(Step::sample).collect(),
+        forecast: (0..3)
+            .map(|i| {
+                (
+                    instance.requests_from[i * R..(i + 1) * R].to_vec(),
+                    instance.requests_to[i * R..(i + 1) * R].to_vec(),
+                )
+            })
+            .collect(),
+        empty: instance.empty.clone(),
+    };
+    let again = model.solve(&online, 10.0);
+    assert_eq!(again.optimum[0], plan.optimum);
+    assert_eq!(again.ratios, plan.ratios);
 }

@@ -67,6 +67,11 @@ pub struct RunArgs {
     /// method, warm-started, falling back to Clarabel; docs/deepc.md).
     #[arg(long, value_enum, default_value = "clarabel", value_name = "SOLVER")]
     deepc_solver: amod_deepc::DualSolver,
+    /// Append every DeePC instance the node solves to FILE (JSON lines,
+    /// emptied at start; `amod-deepc --record-instances`): what
+    /// `services/deepc/core/bench/record-fixture.sh` makes its fixture of.
+    #[arg(long, value_name = "FILE")]
+    deepc_record_instances: Option<std::path::PathBuf>,
     /// What controls the fleet during the warm-up before the evaluation
     /// window: `collection`, the data-collection policy (random transfer
     /// ratios and coverage), identical for every policy; or `idle`, nothing.
@@ -164,6 +169,7 @@ pub async fn run(args: &RunArgs) -> anyhow::Result<()> {
             settings.forecast = amod_deepc::ForecastSource::History;
         }
         settings.solver = args.deepc_solver;
+        settings.instances_file = args.deepc_record_instances.clone();
         Some(settings)
     } else {
         None

@@ -168,6 +168,16 @@ impl Model {
         })
     }
 
+    /// The sizes.
+    pub fn dims(&self) -> Dims {
+        self.dims
+    }
+
+    /// The cost.
+    pub fn weights(&self) -> &Weights {
+        &self.weights
+    }
+
     /// Rank of the stacked Hankel matrix.
     pub fn rank(&self) -> usize {
         self.rank

@@ -42,6 +42,13 @@ impl Model {
     /// Solves for the plan of this step. Never panics: bad inputs give a
     /// plan with a failed status that keeps every vehicle where it is.
     pub fn solve(&self, online: &Online, time_limit_s: f64) -> Plan {
+        self.solve_to(online, time_limit_s, None)
+    }
+
+    /// As [`solve`](Self::solve), with Clarabel's gap and feasibility
+    /// tolerances at `tolerance` instead of its defaults (1e-8): the
+    /// reference of the tests and the benchmark uses 1e-10.
+    pub fn solve_to(&self, online: &Online, time_limit_s: f64, tolerance: Option<f64>) -> Plan {
         let r = self.dims.regions;
         let Some((b, y_ini)) = self.known_values(online) else {
             return Plan::stay(r, SolveStatus::Failed);
@@ -52,7 +59,7 @@ impl Model {
         let (q, constant) = self.objective(&ck, &y_ini);
         let (rhs, equalities) = self.constraint_rhs(&ck, &online.empty);
         let dual = self.dual_problem(&q, &rhs);
-        let solution = match self.solve_dual(&dual, equalities, time_limit_s) {
+        let solution = match self.solve_dual(&dual, equalities, time_limit_s, tolerance) {
             Ok(solution) => solution,
             Err(status) => return Plan::stay(r, status),
         };
@@ -184,14 +191,19 @@ impl Model {
         dual: &DualQp,
         equalities: usize,
         time_limit_s: f64,
+        tolerance: Option<f64>,
     ) -> Result<DualSolution, SolveStatus> {
         let n_c = dual.linear.len();
         let cones: Vec<SupportedConeT<f64>> = vec![NonnegativeConeT(n_c - equalities)];
-        let Ok(settings) = DefaultSettingsBuilder::default()
-            .verbose(false)
-            .time_limit(time_limit_s)
-            .build()
-        else {
+        let mut builder = DefaultSettingsBuilder::default();
+        builder.verbose(false).time_limit(time_limit_s);
+        if let Some(tolerance) = tolerance {
+            builder
+                .tol_gap_abs(tolerance)
+                .tol_gap_rel(tolerance)
+                .tol_feas(tolerance);
+        }
+        let Ok(settings) = builder.build() else {
             return Err(SolveStatus::Failed);
         };
         let zeros = vec![0.0; n_c - equalities];
