@@ -33,9 +33,10 @@ pub struct Args {
     /// instead of the `forecast` topic.
     #[arg(long)]
     pub history_forecast: bool,
-    /// What solves the dual QP at every step: `clarabel` (the reference) or
-    /// `active-set` (certified, warm-started, falling back to Clarabel).
-    #[arg(long, value_enum, default_value = "clarabel", value_name = "SOLVER")]
+    /// What solves the dual QP at every step: `active-set` (certified,
+    /// warm-started, falling back to Clarabel) or `clarabel` (the
+    /// interior-point reference).
+    #[arg(long, value_enum, default_value = "active-set", value_name = "SOLVER")]
     pub solver: crate::DualSolver,
     /// Append every DeePC instance solved to FILE (JSON lines: the step,
     /// the past T_ini steps, the forecast, e), emptied at start: the

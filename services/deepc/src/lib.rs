@@ -135,11 +135,13 @@ pub struct Instance {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum DualSolver {
     /// Clarabel, an interior-point method (the reference).
-    #[default]
     #[value(name = "clarabel")]
     Clarabel,
     /// The certified active-set method, warm-started from the previous
-    /// step, with Clarabel as the fallback.
+    /// step, with Clarabel as the fallback (the default: ~200 times faster
+    /// and closer to the exact optimum than Clarabel at its default
+    /// tolerance; docs/deepc.md).
+    #[default]
     #[value(name = "active-set")]
     ActiveSet,
 }
@@ -246,7 +248,7 @@ impl DeepcSettings {
             time_limit_s: 5.0,
             window_file,
             forecast: ForecastSource::Published,
-            solver: DualSolver::Clarabel,
+            solver: DualSolver::default(),
             instances_file: None,
         })
     }

@@ -267,6 +267,8 @@ impl Planner {
             PlannerMode::Random => None,
         };
         let mut instance = None;
+        // Whether u_next is a solver's answer (not θ · e of a random plan).
+        let solved = deepc.is_some();
         let (theta, u_next, status, solve_us) = match deepc {
             None => random_plan(self.seed, next, &e),
             Some(settings) => {
@@ -300,7 +302,17 @@ impl Planner {
         let plan = TransferPlan {
             step: next,
             regions: r as u32,
-            transfers: u_next.iter().map(|x| (x + 1e-9).floor()).collect(),
+            transfers: u_next
+                .iter()
+                .map(|&u| {
+                    if solved {
+                        amod_deepc_core::whole_vehicles(u)
+                    } else {
+                        // θ · e is exact: no solver error to allow for.
+                        (u + 1e-9).floor()
+                    }
+                })
+                .collect(),
             ratios: theta,
             status: status as i32,
             objective: 0.0,

@@ -62,10 +62,10 @@ pub struct RunArgs {
     /// mean of the last T_ini steps, from the past only).
     #[arg(long, default_value = "oracle", value_parser = parse_forecast, value_name = "KIND")]
     forecast: ForecastChoice,
-    /// What solves DeePC's dual QP at every step: `clarabel` (the
-    /// interior-point reference) or `active-set` (the certified active-set
-    /// method, warm-started, falling back to Clarabel; docs/deepc.md).
-    #[arg(long, value_enum, default_value = "clarabel", value_name = "SOLVER")]
+    /// What solves DeePC's dual QP at every step: `active-set` (the
+    /// certified active-set method, warm-started, falling back to Clarabel;
+    /// docs/deepc.md) or `clarabel` (the interior-point reference).
+    #[arg(long, value_enum, default_value = "active-set", value_name = "SOLVER")]
     deepc_solver: amod_deepc::DualSolver,
     /// Append every DeePC instance the node solves to FILE (JSON lines,
     /// emptied at start; `amod-deepc --record-instances`): what

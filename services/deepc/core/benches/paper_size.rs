@@ -12,8 +12,11 @@
 
 use std::time::Instant;
 
-use amod_deepc_core::{Dims, Model, Online, Plan, Sample, SolveStatus, WarmStart, Weights};
-use serde_json::Value;
+#[path = "../support/fixture.rs"]
+mod fixture;
+
+use amod_deepc_core::{Model, Online, Plan, SolveStatus, WarmStart};
+use fixture::fixture;
 
 /// Passes of the fast path over the instances (each pass starts afresh).
 const PASSES: usize = 5;
@@ -22,83 +25,6 @@ const PASSES: usize = 5;
 fn median_p99(times: &mut [f64]) -> (f64, f64) {
     times.sort_by(f64::total_cmp);
     (times[times.len() / 2], times[times.len() * 99 / 100])
-}
-
-fn numbers(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .expect("an array of numbers")
-        .iter()
-        .map(|x| x.as_f64().expect("a number"))
-        .collect()
-}
-
-fn sample(v: &Value, r: usize) -> Sample {
-    let x = numbers(v);
-    let m = r * r;
-    Sample {
-        u: x[..m].to_vec(),
-        w_o: x[m..m + r].to_vec(),
-        w_d: x[m + r..m + 2 * r].to_vec(),
-        y: x[m + 2 * r..m + 3 * r].to_vec(),
-    }
-}
-
-/// The fixture's dims, weights, data and instances.
-fn fixture() -> (Dims, Weights, Vec<Sample>, Vec<Online>) {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/bench/fixture-builtin.json");
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"));
-    let f: Value = serde_json::from_str(&text).expect("the fixture is JSON");
-    let size = |k: &str| f["dims"][k].as_u64().expect("a size") as usize;
-    let dims = Dims {
-        regions: size("regions"),
-        t_ini: size("t_ini"),
-        horizon: size("horizon"),
-    };
-    let r = dims.regions;
-    let w = &f["weights"];
-    let weights = Weights {
-        alpha: w["alpha"].as_f64().expect("alpha"),
-        q: numbers(&w["q"]),
-        r: numbers(&w["r"]),
-        lambda_g: w["lambda_g"].as_f64().expect("lambda_g"),
-        lambda_y: w["lambda_y"].as_f64().expect("lambda_y"),
-    };
-    let data = f["data"]
-        .as_array()
-        .expect("data")
-        .iter()
-        .map(|s| sample(s, r))
-        .collect();
-    let instances = f["instances"]
-        .as_array()
-        .expect("instances")
-        .iter()
-        .map(|inst| {
-            let past = inst["past"]
-                .as_array()
-                .expect("past")
-                .iter()
-                .map(|k| sample(&f["past_steps"][k.to_string()], r))
-                .collect();
-            let (from, to) = (
-                numbers(&inst["requests_from"]),
-                numbers(&inst["requests_to"]),
-            );
-            Online {
-                past,
-                forecast: (0..dims.horizon)
-                    .map(|i| {
-                        (
-                            from[i * r..(i + 1) * r].to_vec(),
-                            to[i * r..(i + 1) * r].to_vec(),
-                        )
-                    })
-                    .collect(),
-                empty: numbers(&inst["empty"]),
-            }
-        })
-        .collect();
-    (dims, weights, data, instances)
 }
 
 /// Whether two plans send the same whole numbers of vehicles.
@@ -162,6 +88,7 @@ fn main() {
     }
     // The reference: Clarabel at tolerance 1e-10.
     let (mut worst_gap, mut differing, mut clarabel_differing) = (0.0f64, 0, 0);
+    let mut paths_differing = 0;
     let mut reference_statuses = std::collections::BTreeMap::new();
     let mut almost = Vec::new();
     for ((online, plan), default) in instances.iter().zip(&fast).zip(&clarabel) {
@@ -179,6 +106,7 @@ fn main() {
         }
         differing += usize::from(!same_transfers(plan, &reference));
         clarabel_differing += usize::from(!same_transfers(default, &reference));
+        paths_differing += usize::from(!same_transfers(plan, default));
     }
     let solves = n * PASSES;
     let certified = |fallbacks: usize| {
@@ -210,7 +138,7 @@ fn main() {
         cm / wm
     );
     println!(
-        "against Clarabel at tolerance 1e-10 ({reference_statuses:?}): largest objective gap {worst_gap:.1e} where Clarabel solved (relative to max(1, |objective|)); floor(u*) differs in {differing} of {n} plans (Clarabel at its default tolerance: {clarabel_differing} of {n})"
+        "against Clarabel at tolerance 1e-10 ({reference_statuses:?}): largest objective gap {worst_gap:.1e} where Clarabel solved (relative to max(1, |objective|)); floor(u*) differs in {differing} of {n} plans (Clarabel at its default tolerance: {clarabel_differing} of {n}); the fast path and the Clarabel path send different whole vehicles in {paths_differing} of {n}"
     );
     if !almost.is_empty() {
         let largest = almost.iter().fold(0.0f64, |m, g| m.max(g.abs()));

@@ -138,6 +138,28 @@ impl FastData {
     }
 }
 
+/// The dual QP of one step, as the fast path solves it:
+/// `min ½ νᵀPν + linearᵀν` with the first `free` entries of ν free (the
+/// first step's row sums) and the others `≥ 0` (the bounds `u_f ≥ 0`,
+/// `y_f ≥ 0`). P is data-only, the same for every step of a model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DualQp<'a> {
+    /// P (`n × n`, positive semidefinite, singular: docs/deepc.md).
+    pub hessian: &'a DMatrix<f64>,
+    /// This step's linear term.
+    pub linear: Vec<f64>,
+    /// Entries without a bound.
+    pub free: usize,
+}
+
+/// The step's dual, and what the objective needs of its inputs.
+struct StepDual {
+    /// The dual's linear term.
+    linear: Vec<f64>,
+    /// `(b_piv, y_ini)`.
+    input: Vec<f64>,
+}
+
 impl Model {
     /// As [`solve`](Self::solve), by the fast path (the module
     /// documentation): the dual solved by the active-set method of
@@ -145,32 +167,17 @@ impl Model {
     /// the fallback whenever the answer is not certified optimal.
     pub fn solve_fast(&self, online: &Online, time_limit_s: f64, warm: &mut WarmStart) -> Plan {
         let r = self.dims.regions;
-        let Some((b, y_ini)) = self.known_values(online) else {
-            return Plan::stay(r, SolveStatus::Failed);
-        };
         let Some(fast) = &self.fast else {
             warm.fell_back = true;
             return self.solve(online, time_limit_s);
         };
-        let known_rank = self.known_rank;
-        let mut input: Vec<f64> = self.pivots[..known_rank].iter().map(|&p| b[p]).collect();
-        let agrees = self
-            .online
-            .dependent
-            .iter()
-            .zip(fast.dependent_map.mul(&input))
-            .all(|(&i, p)| (b[i] - p).abs() <= 1e-6 * (b[i].abs() + 1.0));
-        if !agrees {
-            return Plan::stay(r, SolveStatus::Infeasible);
-        }
-        input.extend_from_slice(&y_ini);
-        let mut linear = fast.linear_map.mul(&input);
-        for (i, l) in linear.iter_mut().enumerate() {
-            *l += fast.linear_offset[i] + online.empty.get(i).copied().unwrap_or(0.0);
-        }
+        let step = match self.step_dual(fast, online) {
+            Ok(step) => step,
+            Err(status) => return Plan::stay(r, status),
+        };
         let qp = BoundQp {
             hessian: &self.dual_dense,
-            linear: &linear,
+            linear: &step.linear,
             free: r,
         };
         let found = bound_qp::solve_in(
@@ -186,11 +193,49 @@ impl Model {
             return self.solve(online, time_limit_s);
         }
         warm.active = Some(found.active);
-        let Some(objective) = fast.objective(self, &input[..known_rank], &y_ini, found.value)
-        else {
+        let (b_piv, y_ini) = step.input.split_at(self.known_rank);
+        let Some(objective) = fast.objective(self, b_piv, y_ini, found.value) else {
             return Plan::stay(r, SolveStatus::Failed);
         };
         self.plan_of_future(&found.gradient[r..], SolveStatus::Solved, objective)
+    }
+
+    /// The dual QP of the step `online`, for solvers of one's own (the
+    /// comparison script of `bench/`): `None` when the inputs are not
+    /// usable (the statuses [`solve`](Self::solve) gives them: failed or
+    /// infeasible).
+    pub fn dual_qp(&self, online: &Online) -> Option<DualQp<'_>> {
+        let step = self.step_dual(self.fast.as_ref()?, online).ok()?;
+        Some(DualQp {
+            hessian: &self.dual_dense,
+            linear: step.linear,
+            free: self.dims.regions,
+        })
+    }
+
+    /// Phase 1 of the fast path: the dual's linear term by one product.
+    /// `Err` holds the status of inputs that cannot be solved.
+    fn step_dual(&self, fast: &FastData, online: &Online) -> Result<StepDual, SolveStatus> {
+        let (b, y_ini) = self.known_values(online).ok_or(SolveStatus::Failed)?;
+        let mut input: Vec<f64> = self.pivots[..self.known_rank]
+            .iter()
+            .map(|&p| b[p])
+            .collect();
+        let agrees = self
+            .online
+            .dependent
+            .iter()
+            .zip(fast.dependent_map.mul(&input))
+            .all(|(&i, p)| (b[i] - p).abs() <= 1e-6 * (b[i].abs() + 1.0));
+        if !agrees {
+            return Err(SolveStatus::Infeasible);
+        }
+        input.extend_from_slice(&y_ini);
+        let mut linear = fast.linear_map.mul(&input);
+        for (i, l) in linear.iter_mut().enumerate() {
+            *l += fast.linear_offset[i] + online.empty.get(i).copied().unwrap_or(0.0);
+        }
+        Ok(StepDual { linear, input })
     }
 }
 

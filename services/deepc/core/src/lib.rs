@@ -51,10 +51,23 @@ mod online_data;
 mod plan;
 mod solve;
 
-pub use fast_path::WarmStart;
+pub use fast_path::{DualQp, WarmStart};
 pub use hankel::{DEPENDENT_TOLERANCE, hankel, input_hankel, rank};
 pub use model::Model;
 pub use plan::{Online, Plan, SolveStatus, ratios};
+
+/// What is added to a solved `u*` before it is floored into whole
+/// vehicles: more than either solver's error on an optimum that is a whole
+/// number (a region whose vehicles all stay has `u^II = e^I` exactly, a
+/// transfer at its bound is 0; at its default tolerance Clarabel's answer
+/// is off by up to a few 1e-5, the active-set method's by ~1e-8), so that
+/// both solvers send the same vehicles, and far less than a vehicle.
+pub const TRANSFER_ROUNDING: f64 = 1e-4;
+
+/// Whole vehicles of a planned transfer `u*`: `floor(u* + TRANSFER_ROUNDING)`.
+pub fn whole_vehicles(u: f64) -> f64 {
+    (u + TRANSFER_ROUNDING).floor()
+}
 
 /// Why a model cannot be built.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -76,14 +76,18 @@ impl Plan {
 
 /// θ from the continuous optimum: each row of the first step normalized; a
 /// row that is zero (no empty vehicle in I now) takes the first later step
-/// whose row is not, and staying if none is.
+/// whose row is not, and staying if none is. A row counts as zero below
+/// [`crate::TRANSFER_ROUNDING`] vehicles in all: what is left there is the
+/// solver's error, not a plan (Clarabel leaves ~1e-8 on a row the exact
+/// optimum has at 0, the active-set method ~1e-12), so both solvers give
+/// the same θ.
 pub fn ratios(optimum: &[Vec<f64>], r: usize) -> Vec<f64> {
     let mut theta = vec![0.0; r * r];
     for i in 0..r {
         let row = optimum
             .iter()
             .map(|u| &u[i * r..(i + 1) * r])
-            .find(|row| row.iter().sum::<f64>() > 1e-9);
+            .find(|row| row.iter().sum::<f64>() > crate::TRANSFER_ROUNDING);
         match row {
             Some(row) => {
                 let sum: f64 = row.iter().sum();

@@ -286,7 +286,11 @@ impl Model {
         if !objective.is_finite() || optimum.iter().flatten().any(|x| !x.is_finite()) {
             return Plan::stay(r, SolveStatus::Failed);
         }
-        let transfers = optimum[0].iter().map(|x| (x + 1e-9).floor()).collect();
+        let transfers = optimum[0]
+            .iter()
+            .copied()
+            .map(crate::whole_vehicles)
+            .collect();
         let ratios = ratios(&optimum, r);
         Plan {
             status,

@@ -104,6 +104,8 @@ fn matches_clarabel_on_random_singular_instances_cold_and_warm() {
         (3, 4, 10, 30),
         (5, 5, 50, 120),
         (5, 5, 100, 160),
+        // The paper's shape: 5 row sums, 300 bounds, 475 free coordinates.
+        (5, 5, 275, 475),
     ]
     .into_iter()
     .enumerate()
@@ -165,4 +167,77 @@ fn degenerate_instances_are_certified_or_refused_never_wrong() {
         free: 2,
     };
     assert!(!bound_qp::solve(&qp, None, &settings).certified);
+}
+
+#[test]
+fn with_no_bound_active_the_answer_is_the_unconstrained_minimizer() {
+    // No dependent rows: P is positive definite. c = −P x* with x* > 0, so
+    // x* is the optimum and no bound is active there.
+    let (p, _) = instance(21, 0, 0, 20, 30);
+    let target: Vec<f64> = (0..20).map(|i| 1.0 + i as f64 * 0.25).collect();
+    let px = &p * nalgebra::DVector::from_column_slice(&target);
+    let c: Vec<f64> = px.iter().map(|v| -v).collect();
+    let qp = BoundQp {
+        hessian: &p,
+        linear: &c,
+        free: 2,
+    };
+    let s = bound_qp::solve(&qp, None, &Settings::default());
+    assert!(s.certified, "{:?}", s.residuals);
+    assert!(s.active.iter().all(|&a| !a), "no bound active");
+    for (x, t) in s.x.iter().zip(&target) {
+        assert!((x - t).abs() <= 1e-6 * t, "{x} against {t}");
+    }
+}
+
+#[test]
+fn a_workspace_follows_its_hessian_and_starts_again_on_another() {
+    let settings = Settings::default();
+    let (p, c) = instance(31, 5, 5, 60, 140);
+    let mut workspace = bound_qp::Workspace::default();
+    let mut warm: Option<Vec<bool>> = None;
+    let mut updates = 0;
+    // Consecutive linear terms, as consecutive upper steps give: the kept
+    // factor is reused or updated, and every answer is Clarabel's.
+    for step in 0..12 {
+        let shifted: Vec<f64> = c
+            .iter()
+            .enumerate()
+            .map(|(i, v)| v + 0.3 * ((i * 7 + step * 3) % 11) as f64 / 11.0)
+            .collect();
+        let qp = BoundQp {
+            hessian: &p,
+            linear: &shifted,
+            free: 5,
+        };
+        let s = bound_qp::solve_in(&qp, warm.as_deref(), &settings, &mut workspace);
+        let (status, reference) = clarabel(&p, &shifted, 5);
+        assert_eq!(status, SolverStatus::Solved);
+        assert!(s.certified, "step {step}: {:?}", s.residuals);
+        assert!((s.value - reference).abs() <= 1e-7 * reference.abs().max(1.0));
+        if step > 0 {
+            assert!(
+                s.factorizations < s.iterations,
+                "step {step}: the factor is kept"
+            );
+        }
+        updates += s.updates;
+        warm = Some(s.active);
+    }
+    assert!(
+        updates > 0,
+        "faces that changed were updated, not refactorized"
+    );
+    // The same workspace handed another Hessian: it starts again, and the
+    // answer is the other problem's.
+    let (other, c_other) = instance(32, 5, 5, 60, 140);
+    let qp = BoundQp {
+        hessian: &other,
+        linear: &c_other,
+        free: 5,
+    };
+    let s = bound_qp::solve_in(&qp, warm.as_deref(), &settings, &mut workspace);
+    let (_, reference) = clarabel(&other, &c_other, 5);
+    assert!(s.certified);
+    assert!((s.value - reference).abs() <= 1e-7 * reference.abs().max(1.0));
 }

@@ -176,6 +176,32 @@ fn the_active_set_path_matches_clarabel_and_falls_back_when_it_cannot_certify() 
         let fallback = model.solve_fast(&on, 10.0, &mut never);
         assert!(never.fell_back);
         assert_eq!(fallback, model.solve(&on, 10.0));
+        // A bad iterate: a warm start with every bound freed (wrong) and
+        // one linear system allowed, so the method ends where it started.
+        let mut bad = amod_deepc_core::WarmStart {
+            active: warm.active.as_ref().map(|a| vec![false; a.len()]),
+            ..Default::default()
+        };
+        bad.settings.max_outer = 1;
+        bad.settings.max_inner = 1;
+        let fallback = model.solve_fast(&on, 10.0, &mut bad);
+        assert!(bad.fell_back, "an iterate off the optimum is not certified");
+        assert_eq!(fallback, model.solve(&on, 10.0));
+    }
+}
+
+#[test]
+fn both_solvers_send_the_same_whole_vehicles() {
+    let d = DIMS;
+    let data = data(300, 4);
+    let model = Model::new(&data, d, weights()).unwrap_or_else(|e| panic!("{e}"));
+    let mut warm = amod_deepc_core::WarmStart::default();
+    for at in 100..160 {
+        let on = synthetic::online_at(&data, at, d);
+        let reference = model.solve(&on, 10.0);
+        let fast = model.solve_fast(&on, 10.0, &mut warm);
+        assert_eq!(fast.transfers, reference.transfers, "at {at}");
+        assert_eq!(fast.status, reference.status);
     }
 }
 
@@ -190,6 +216,21 @@ fn the_active_set_path_gives_todays_statuses_on_bad_inputs() {
     nan.past[1].y[0] = f64::NAN;
     let mut short = synthetic::online_at(&data, 60, d);
     short.forecast.pop();
+    // Degenerate data (all zeros): the fast path gives today's status too.
+    let zeros: Vec<Sample> = data
+        .iter()
+        .map(|_| Sample {
+            u: vec![0.0; 4],
+            w_o: vec![0.0; 2],
+            w_d: vec![0.0; 2],
+            y: vec![0.0; 2],
+        })
+        .collect();
+    let degenerate = Model::new(&zeros, d, weights()).unwrap_or_else(|e| panic!("{e}"));
+    let on = synthetic::online_at(&data, 60, d);
+    let fast = degenerate.solve_fast(&on, 10.0, &mut amod_deepc_core::WarmStart::default());
+    assert_eq!(fast.status, degenerate.solve(&on, 10.0).status);
+    assert!(!fast.status.is_usable());
     for on in [negative, nan, short] {
         let mut warm = amod_deepc_core::WarmStart::default();
         let fast = model.solve_fast(&on, 10.0, &mut warm);
