@@ -8,15 +8,14 @@
 //!
 //! DATA.json is the node's `--data` file (`amod-sim collect`).
 
-use amod_deepc_core::{Dims, Model, Online, Sample, WarmStart, Weights};
+#[path = "../support/fixture.rs"]
+mod fixture;
+
+use amod_deepc_core::{Model, Sample, WarmStart};
+use fixture::{dims_of, numbers, online_of, weights_of};
 use serde_json::Value;
 
-fn numbers(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .map(|a| a.iter().filter_map(Value::as_f64).collect())
-        .unwrap_or_default()
-}
-
+/// A step of a data file or a record: `{u, w_o, w_d, y, …}`.
 fn sample(s: &Value) -> Sample {
     Sample {
         u: numbers(&s["u"]),
@@ -51,47 +50,22 @@ fn main() {
         .lines()
         .map(|l| serde_json::from_str::<Value>(l).expect("JSON lines"));
     let header = lines.next().expect("a header line");
-    let size = |k: &str| header["dims"][k].as_u64().expect("a size") as usize;
-    let dims = Dims {
-        regions: size("regions"),
-        t_ini: size("t_ini"),
-        horizon: size("horizon"),
-    };
-    let w = &header["weights"];
-    let weights = Weights {
-        alpha: w["alpha"].as_f64().expect("alpha"),
-        q: numbers(&w["q"]),
-        r: numbers(&w["r"]),
-        lambda_g: w["lambda_g"].as_f64().expect("lambda_g"),
-        lambda_y: w["lambda_y"].as_f64().expect("lambda_y"),
-    };
+    let dims = dims_of(&header["dims"]);
+    let weights = weights_of(&header["weights"]);
     let model = Model::new(&samples, dims, weights).unwrap_or_else(|e| panic!("{e}"));
-    let r = dims.regions;
     let mut warm = WarmStart::default();
     let (mut plans, mut differing, mut fallbacks) = (0, 0, 0);
     // Against Clarabel at tolerance 1e-10: the fast path, the Clarabel path.
     let (mut fast_off_tight, mut clarabel_off_tight) = (0, 0);
     let (mut largest_u, mut largest_theta) = (0.0f64, 0.0f64);
     for inst in lines {
-        let from = numbers(&inst["requests_from"]);
-        let to = numbers(&inst["requests_to"]);
-        let online = Online {
-            past: inst["past"]
-                .as_array()
-                .expect("past")
-                .iter()
-                .map(sample)
-                .collect(),
-            forecast: (0..dims.horizon)
-                .map(|i| {
-                    (
-                        from[i * r..(i + 1) * r].to_vec(),
-                        to[i * r..(i + 1) * r].to_vec(),
-                    )
-                })
-                .collect(),
-            empty: numbers(&inst["empty"]),
-        };
+        let past = inst["past"]
+            .as_array()
+            .expect("past")
+            .iter()
+            .map(sample)
+            .collect();
+        let online = online_of(past, &inst, dims);
         let reference = model.solve(&online, 10.0);
         let fast = model.solve_fast(&online, 10.0, &mut warm);
         let tight = model.solve_to(&online, 60.0, Some(1e-10));

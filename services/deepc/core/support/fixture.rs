@@ -1,19 +1,65 @@
 //! The committed fixture `bench/fixture-builtin.json` (written by
 //! `bench/record-fixture.sh`): the built-in city's collected data at the
-//! paper's size and the consecutive instances of one `upper+lower` run.
-//! Shared by the benchmark and the `export_duals` example (`#[path]`).
+//! paper's size and the consecutive instances of one `upper+lower` run; and
+//! the pieces of a DeePC node's instance record (its header's `dims` and
+//! `weights`, an instance's forecast and `e`) that the fixture shares.
+//! Used by the benchmark and the examples (`#[path]`).
+
+#![allow(dead_code)]
 
 use amod_deepc_core::{Dims, Online, Sample, Weights};
 use serde_json::Value;
 
-fn numbers(v: &Value) -> Vec<f64> {
+/// An array of numbers (an empty one if `v` is not an array).
+pub fn numbers(v: &Value) -> Vec<f64> {
     v.as_array()
-        .expect("an array of numbers")
-        .iter()
-        .map(|x| x.as_f64().expect("a number"))
-        .collect()
+        .map(|a| a.iter().filter_map(Value::as_f64).collect())
+        .unwrap_or_default()
 }
 
+/// The sizes of a record's or the fixture's `dims`.
+pub fn dims_of(v: &Value) -> Dims {
+    let size = |k: &str| v[k].as_u64().unwrap_or_else(|| panic!("dims.{k}")) as usize;
+    Dims {
+        regions: size("regions"),
+        t_ini: size("t_ini"),
+        horizon: size("horizon"),
+    }
+}
+
+/// The cost of a record's or the fixture's `weights`.
+pub fn weights_of(w: &Value) -> Weights {
+    let number = |k: &str| w[k].as_f64().unwrap_or_else(|| panic!("weights.{k}"));
+    Weights {
+        alpha: number("alpha"),
+        q: numbers(&w["q"]),
+        r: numbers(&w["r"]),
+        lambda_g: number("lambda_g"),
+        lambda_y: number("lambda_y"),
+    }
+}
+
+/// The online inputs of an instance (its `requests_from`, `requests_to`,
+/// `N × R` each, and `empty`) with the past `past`.
+pub fn online_of(past: Vec<Sample>, instance: &Value, dims: Dims) -> Online {
+    let r = dims.regions;
+    let from = numbers(&instance["requests_from"]);
+    let to = numbers(&instance["requests_to"]);
+    Online {
+        past,
+        forecast: (0..dims.horizon)
+            .map(|i| {
+                (
+                    from[i * r..(i + 1) * r].to_vec(),
+                    to[i * r..(i + 1) * r].to_vec(),
+                )
+            })
+            .collect(),
+        empty: numbers(&instance["empty"]),
+    }
+}
+
+/// A fixture sample: `u` (R × R), `w^O`, `w^D`, `y` in one array.
 fn sample(v: &Value, r: usize) -> Sample {
     let x = numbers(v);
     let m = r * r;
@@ -30,21 +76,9 @@ pub fn fixture() -> (Dims, Weights, Vec<Sample>, Vec<Online>) {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/bench/fixture-builtin.json");
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"));
     let f: Value = serde_json::from_str(&text).expect("the fixture is JSON");
-    let size = |k: &str| f["dims"][k].as_u64().expect("a size") as usize;
-    let dims = Dims {
-        regions: size("regions"),
-        t_ini: size("t_ini"),
-        horizon: size("horizon"),
-    };
+    let dims = dims_of(&f["dims"]);
+    let weights = weights_of(&f["weights"]);
     let r = dims.regions;
-    let w = &f["weights"];
-    let weights = Weights {
-        alpha: w["alpha"].as_f64().expect("alpha"),
-        q: numbers(&w["q"]),
-        r: numbers(&w["r"]),
-        lambda_g: w["lambda_g"].as_f64().expect("lambda_g"),
-        lambda_y: w["lambda_y"].as_f64().expect("lambda_y"),
-    };
     let data = f["data"]
         .as_array()
         .expect("data")
@@ -62,22 +96,7 @@ pub fn fixture() -> (Dims, Weights, Vec<Sample>, Vec<Online>) {
                 .iter()
                 .map(|k| sample(&f["past_steps"][k.to_string()], r))
                 .collect();
-            let (from, to) = (
-                numbers(&inst["requests_from"]),
-                numbers(&inst["requests_to"]),
-            );
-            Online {
-                past,
-                forecast: (0..dims.horizon)
-                    .map(|i| {
-                        (
-                            from[i * r..(i + 1) * r].to_vec(),
-                            to[i * r..(i + 1) * r].to_vec(),
-                        )
-                    })
-                    .collect(),
-                empty: numbers(&inst["empty"]),
-            }
+            online_of(past, inst, dims)
         })
         .collect();
     (dims, weights, data, instances)

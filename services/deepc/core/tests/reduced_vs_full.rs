@@ -122,15 +122,7 @@ fn infeasible_and_degenerate_inputs_give_failed_plans() {
     assert_eq!(model.solve(&on, 10.0).status, SolveStatus::Failed);
     // Degenerate data: all zeros. The model builds (rank 0) and any
     // non-zero past is inconsistent with it.
-    let zeros: Vec<Sample> = data
-        .iter()
-        .map(|_| Sample {
-            u: vec![0.0; 4],
-            w_o: vec![0.0; 2],
-            w_d: vec![0.0; 2],
-            y: vec![0.0; 2],
-        })
-        .collect();
+    let zeros = zero_data(data.len());
     let degenerate = Model::new(&zeros, d, weights()).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(degenerate.rank(), 0);
     let plan = degenerate.solve(&synthetic::online_at(&data, 60, d), 10.0);
@@ -217,15 +209,7 @@ fn the_active_set_path_gives_todays_statuses_on_bad_inputs() {
     let mut short = synthetic::online_at(&data, 60, d);
     short.forecast.pop();
     // Degenerate data (all zeros): the fast path gives today's status too.
-    let zeros: Vec<Sample> = data
-        .iter()
-        .map(|_| Sample {
-            u: vec![0.0; 4],
-            w_o: vec![0.0; 2],
-            w_d: vec![0.0; 2],
-            y: vec![0.0; 2],
-        })
-        .collect();
+    let zeros = zero_data(data.len());
     let degenerate = Model::new(&zeros, d, weights()).unwrap_or_else(|e| panic!("{e}"));
     let on = synthetic::online_at(&data, 60, d);
     let fast = degenerate.solve_fast(&on, 10.0, &mut amod_deepc_core::WarmStart::default());
@@ -238,4 +222,16 @@ fn the_active_set_path_gives_todays_statuses_on_bad_inputs() {
         assert!(!fast.status.is_usable());
         assert_eq!(fast.transfers, vec![0.0; 4]);
     }
+}
+
+/// `steps` steps of all-zero data (a degenerate model of rank 0).
+fn zero_data(steps: usize) -> Vec<Sample> {
+    (0..steps)
+        .map(|_| Sample {
+            u: vec![0.0; R * R],
+            w_o: vec![0.0; R],
+            w_d: vec![0.0; R],
+            y: vec![0.0; R],
+        })
+        .collect()
 }
