@@ -30,17 +30,24 @@
 //!
 //! **Fast solve.** Offline, the Hessian is diagonalized (`V D Vᵀ`) and the
 //! constraint matrix `K` (first-step row sums, `u_f ≥ 0`, `y_f ≥ 0`) is
-//! expressed in `z = Vᵀ c_f`; online, Clarabel solves the **dual** QP, whose
+//! expressed in `z = Vᵀ c_f`; the QP is solved through its **dual**, whose
 //! Hessian `K D⁻¹ Kᵀ` is data-only and has one row per constraint (≈300 at
 //! the paper's size, against ≈475 free coordinates and a dense KKT system in
 //! the primal); the primal optimum is recovered as `z = −D⁻¹(q + Kᵀ ν)`.
 //! Strong duality holds for this convex QP, so this too is exact.
+//! [`Model::solve`] solves the dual with Clarabel (the reference);
+//! [`Model::solve_fast`] composes the whole online chain into one product
+//! offline and solves the dual with the certified active-set method of
+//! [`bound_qp`], warm-started from the step before, falling back to
+//! Clarabel whenever its answer is not certified (docs/deepc.md, "The fast
+//! solver").
 //!
 //! The code is split by job: `hankel` (the Hankel matrices and the rank),
 //! `model` (the offline factorization, [`Model::new`]), `plan` (what a solve
-//! takes and gives: [`Online`], [`Plan`]) and `solve` (the online solve,
-//! [`Model::solve`]). Everything public is re-exported here, at the crate's
-//! root.
+//! takes and gives: [`Online`], [`Plan`]), `solve` (the Clarabel path,
+//! [`Model::solve`]), `fast_path` ([`Model::solve_fast`]), [`bound_qp`] (the
+//! active-set method) and `kernel` (its dense kernels). Everything public
+//! is re-exported here, at the crate's root.
 
 pub mod bound_qp;
 mod fast_path;
