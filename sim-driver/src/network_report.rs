@@ -11,7 +11,8 @@ pub const ELBOW_COUNTS: std::ops::RangeInclusive<usize> = 2..=10;
 /// One region.
 #[derive(Debug, Clone, Serialize)]
 pub struct RegionSummary {
-    /// Index (west to east).
+    /// Index (the scenario's numbering: west to east unless
+    /// `regions.order` says otherwise).
     pub index: usize,
     /// Number of nodes.
     pub nodes: usize,
@@ -55,6 +56,13 @@ pub struct NetworkReport {
     pub regions: Vec<RegionSummary>,
     /// `L^IJ`, km.
     pub l_km: Vec<Vec<f64>>,
+    /// The numbering of the k-means regions whose `L^IJ` matches the
+    /// paper's best (`order` in west-to-east indices: the paper's region i
+    /// is the `order[i]`-th from the west), `null` without five regions.
+    pub paper_match: Option<amod_city::regions::PaperMatch>,
+    /// The same figures for the numbering in use (the scenario's
+    /// `regions.order`, or west to east).
+    pub paper_match_in_use: Option<amod_city::regions::PaperMatch>,
     /// Elbow table.
     pub elbow: Vec<ElbowEntry>,
     /// Target shares (the scenario's).
@@ -160,6 +168,8 @@ impl NetworkReport {
             road_km: city.network.total_length_km(),
             regions,
             l_km: city.transfer_km.clone(),
+            paper_match: paper_match(city, false),
+            paper_match_in_use: paper_match(city, true),
             elbow: elbow(&city.network, ELBOW_COUNTS, scenario.regions.seed)
                 .into_iter()
                 .map(|row| ElbowEntry {
@@ -223,7 +233,13 @@ impl NetworkReport {
             "timing: load {:.0} ms, all-pairs paths {:.0} ms, regions {:.0} ms, demand {:.0} ms",
             self.load_ms, self.apsp_ms, self.regions_ms, self.demand_ms
         );
-        let _ = writeln!(s, "regions (west to east):");
+        let numbering = match &self.paper_match_in_use {
+            Some(m) if m.order != (0..m.order.len()).collect::<Vec<_>>() => {
+                format!("numbered {:?} from the west", m.order)
+            }
+            _ => "west to east".to_string(),
+        };
+        let _ = writeln!(s, "regions ({numbering}):");
         for r in &self.regions {
             let _ = writeln!(
                 s,
@@ -235,6 +251,20 @@ impl NetworkReport {
         for row in &self.l_km {
             let cells: Vec<String> = row.iter().map(|x| format!("{x:6.2}")).collect();
             let _ = writeln!(s, "  {}", cells.join(" "));
+        }
+        if let (Some(best), Some(used)) = (&self.paper_match, &self.paper_match_in_use) {
+            let _ = writeln!(
+                s,
+                "match to the paper's L^IJ: in use {:?} from the west, correlation {:.3} (relative RMS {:.3}, {:.3} scaled); best {:?}, correlation {:.3} (relative RMS {:.3}, {:.3} scaled)",
+                used.order,
+                used.correlation,
+                used.rel_rms,
+                used.rel_rms_scaled,
+                best.order,
+                best.correlation,
+                best.rel_rms,
+                best.rel_rms_scaled
+            );
         }
         let _ = writeln!(s, "elbow (regions: within-cluster sum of squares, km²):");
         for e in &self.elbow {
@@ -288,4 +318,28 @@ impl NetworkReport {
         );
         s
     }
+}
+
+/// How the paper's `L^IJ` matches ours: the best numbering (`in_use`
+/// false) or the one in use, with `order` in west-to-east indices.
+fn paper_match(city: &City, in_use: bool) -> Option<amod_city::regions::PaperMatch> {
+    use amod_city::regions::{PAPER_L_KM, best_match, score};
+    let r = city.partition.count();
+    if r != PAPER_L_KM.len() {
+        return None;
+    }
+    // Our region i is the `to_west[i]`-th from the west.
+    let to_west: Vec<usize> = city
+        .scenario
+        .regions
+        .order
+        .clone()
+        .unwrap_or_else(|| (0..r).collect());
+    let mut found = if in_use {
+        score(&city.transfer_km, &PAPER_L_KM, &(0..r).collect::<Vec<_>>())
+    } else {
+        best_match(&city.transfer_km, &PAPER_L_KM)?
+    };
+    found.order = found.order.iter().map(|&i| to_west[i]).collect();
+    Some(found)
 }

@@ -163,8 +163,11 @@ impl City {
         timings.apsp_ms = elapsed_ms(start);
 
         let start = Instant::now();
-        let partition =
+        let mut partition =
             regions::partition(&network, scenario.regions.count, scenario.regions.seed)?;
+        if let Some(order) = &scenario.regions.order {
+            partition = partition.renumbered(order);
+        }
         let transfer_km = regions::transfer_lengths_km(&paths, &partition);
         timings.regions_ms = elapsed_ms(start);
 

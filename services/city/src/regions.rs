@@ -32,6 +32,25 @@ impl Partition {
         self.centroids.len()
     }
 
+    /// The same partition with its regions renumbered: new region i is old
+    /// region `order[i]` (`order` a permutation of the regions, checked by
+    /// the scenario).
+    pub fn renumbered(&self, order: &[usize]) -> Partition {
+        let mut new_index = vec![0u32; self.count()];
+        for (new, &old) in order.iter().enumerate() {
+            new_index[old] = new as u32;
+        }
+        Partition {
+            region_of: self
+                .region_of
+                .iter()
+                .map(|&r| new_index[r as usize])
+                .collect(),
+            centroids: order.iter().map(|&old| self.centroids[old]).collect(),
+            wcss_km2: self.wcss_km2,
+        }
+    }
+
     /// The nodes of every region, in ascending node order.
     pub fn members(&self) -> Vec<Vec<u32>> {
         let mut members = vec![Vec::new(); self.count()];
@@ -251,6 +270,112 @@ pub fn nearest_by_time(paths: &AllPairs, from: u32, candidates: &[u32]) -> u32 {
     best.0
 }
 
+/// The paper's inter-region relocation lengths `L^IJ` (km), from its
+/// hyperparameter table: the reference our regions are numbered against.
+pub const PAPER_L_KM: [[f64; 5]; 5] = [
+    [0.0, 1.83, 2.07, 5.35, 3.94],
+    [1.58, 0.0, 2.08, 4.98, 4.94],
+    [2.56, 2.20, 0.0, 2.70, 2.15],
+    [6.08, 4.77, 2.19, 0.0, 2.73],
+    [4.23, 4.61, 1.70, 2.47, 0.0],
+];
+
+/// How well a numbering of our regions matches a reference `L^IJ`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct PaperMatch {
+    /// Reference region i is our region `order[i]`.
+    pub order: Vec<usize>,
+    /// Pearson correlation of the off-diagonal entries, ours (reordered)
+    /// against the reference's.
+    pub correlation: f64,
+    /// RMS of the off-diagonal differences over the RMS of the reference's.
+    pub rel_rms: f64,
+    /// The same after the best common scale factor on ours (the networks
+    /// need not have one size).
+    pub rel_rms_scaled: f64,
+}
+
+/// The order of our regions (`l`, R × R) whose `L^IJ` has the highest
+/// Pearson correlation with `reference`'s over the off-diagonal entries,
+/// over all 5! = 120 orders (ties: the first in lexicographic order);
+/// `None` when `l` is not 5 × 5.
+pub fn best_match(l: &[Vec<f64>], reference: &[[f64; 5]; 5]) -> Option<PaperMatch> {
+    let r = reference.len();
+    if l.len() != r || l.iter().any(|row| row.len() != r) {
+        return None;
+    }
+    let mut best: Option<PaperMatch> = None;
+    for order in permutations(r) {
+        let m = score(l, reference, &order);
+        if best.as_ref().is_none_or(|b| m.correlation > b.correlation) {
+            best = Some(m);
+        }
+    }
+    best
+}
+
+/// The match of the numbering `order` (reference region i = our `order[i]`).
+pub fn score(l: &[Vec<f64>], reference: &[[f64; 5]; 5], order: &[usize]) -> PaperMatch {
+    let r = reference.len();
+    let (mut ours, mut theirs) = (Vec::new(), Vec::new());
+    for i in 0..r {
+        for j in 0..r {
+            if i != j {
+                ours.push(l[order[i]][order[j]]);
+                theirs.push(reference[i][j]);
+            }
+        }
+    }
+    let n = ours.len() as f64;
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / n;
+    let (mo, mt) = (mean(&ours), mean(&theirs));
+    let cov: f64 = ours
+        .iter()
+        .zip(&theirs)
+        .map(|(o, t)| (o - mo) * (t - mt))
+        .sum();
+    let var_o: f64 = ours.iter().map(|o| (o - mo).powi(2)).sum();
+    let var_t: f64 = theirs.iter().map(|t| (t - mt).powi(2)).sum();
+    let rms_t = (theirs.iter().map(|t| t * t).sum::<f64>() / n).sqrt();
+    let rms_diff = |scale: f64| {
+        (ours
+            .iter()
+            .zip(&theirs)
+            .map(|(o, t)| (scale * o - t).powi(2))
+            .sum::<f64>()
+            / n)
+            .sqrt()
+    };
+    let sum_oo: f64 = ours.iter().map(|o| o * o).sum();
+    let scale = if sum_oo > 0.0 {
+        ours.iter().zip(&theirs).map(|(o, t)| o * t).sum::<f64>() / sum_oo
+    } else {
+        1.0
+    };
+    PaperMatch {
+        order: order.to_vec(),
+        correlation: cov / (var_o * var_t).sqrt(),
+        rel_rms: rms_diff(1.0) / rms_t,
+        rel_rms_scaled: rms_diff(scale) / rms_t,
+    }
+}
+
+/// Every order of `0..n`, in lexicographic order.
+fn permutations(n: usize) -> Vec<Vec<usize>> {
+    if n == 0 {
+        return vec![Vec::new()];
+    }
+    let mut all = Vec::new();
+    for first in 0..n {
+        for rest in permutations(n - 1) {
+            let mut order = vec![first];
+            order.extend(rest.into_iter().map(|x| if x >= first { x + 1 } else { x }));
+            all.push(order);
+        }
+    }
+    all
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -294,6 +419,43 @@ mod tests {
         }
         assert!(kmeans(&points, 0, 1).is_err());
         assert!(kmeans(&points[..2], 3, 1).is_err());
+        Ok(())
+    }
+
+    #[test]
+    fn the_numbering_of_a_known_permutation_is_found() {
+        // Our regions are the reference's, shuffled: our region order[i] is
+        // the reference's region i, so its L^IJ is the reference's permuted.
+        let order = [3, 4, 2, 0, 1];
+        let mut ours = vec![vec![0.0; 5]; 5];
+        for i in 0..5 {
+            for j in 0..5 {
+                ours[order[i]][order[j]] = 0.8 * PAPER_L_KM[i][j];
+            }
+        }
+        let Some(found) = best_match(&ours, &PAPER_L_KM) else {
+            panic!("a 5 × 5 matrix is matched");
+        };
+        assert_eq!(found.order, order);
+        assert!((found.correlation - 1.0).abs() < 1e-12);
+        // Off by a common factor 0.8: 20 % off, exact after scaling.
+        assert!((found.rel_rms - 0.2).abs() < 1e-12);
+        assert!(found.rel_rms_scaled < 1e-12);
+        // West to east (the identity) matches worse.
+        assert!(score(&ours, &PAPER_L_KM, &[0, 1, 2, 3, 4]).correlation < found.correlation);
+        assert_eq!(best_match(&ours[..4], &PAPER_L_KM), None);
+        assert_eq!(permutations(5).len(), 120);
+    }
+
+    #[test]
+    fn a_renumbered_partition_moves_nodes_and_centroids_together() -> Result<(), RegionError> {
+        let a = kmeans(&blobs(1), 3, 42)?;
+        let b = a.renumbered(&[2, 0, 1]);
+        for (node, &r) in a.region_of.iter().enumerate() {
+            let new = b.region_of[node] as usize;
+            assert_eq!([2, 0, 1][new], r as usize);
+            assert_eq!(b.centroids[new], a.centroids[r as usize]);
+        }
         Ok(())
     }
 }

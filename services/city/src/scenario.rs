@@ -144,10 +144,17 @@ pub struct RegionsConfig {
     pub count: usize,
     /// Seed of k-means++.
     pub seed: u64,
-    /// Target regional origin shares Φ^O (regions west to east).
+    /// Target regional origin shares Φ^O, region by region in the
+    /// scenario's numbering.
     pub phi_o: Vec<f64>,
     /// Target regional destination shares Φ^D.
     pub phi_d: Vec<f64>,
+    /// The numbering of the regions: region i is the `order[i]`-th of the
+    /// k-means regions counted west to east (by centroid longitude). Unset:
+    /// west to east. Set it to number the regions as a reference does (the
+    /// paper's: `amod-sim network --json` reports the order whose `L^IJ`
+    /// matches the paper's best, `paper_match`).
+    pub order: Option<Vec<usize>>,
 }
 
 impl Default for RegionsConfig {
@@ -157,6 +164,7 @@ impl Default for RegionsConfig {
             seed: 1,
             phi_o: PAPER_PHI_O.to_vec(),
             phi_d: PAPER_PHI_D.to_vec(),
+            order: None,
         }
     }
 }
@@ -440,6 +448,19 @@ impl Scenario {
         }
         shares("regions.phi_o", &r.phi_o, r.count)?;
         shares("regions.phi_d", &r.phi_d, r.count)?;
+        if let Some(order) = &r.order {
+            let mut seen = order.clone();
+            seen.sort_unstable();
+            if seen != (0..r.count).collect::<Vec<_>>() {
+                return Err(invalid(
+                    "regions.order",
+                    format!(
+                        "must hold each of 0..{} once (got {order:?})",
+                        r.count.saturating_sub(1)
+                    ),
+                ));
+            }
+        }
         let d = &self.demand;
         if d.source == DemandSource::Od && d.od_file.is_none() {
             return Err(invalid(
@@ -622,6 +643,9 @@ mod tests {
                 "regions.phi_o",
             ),
             ("[regions]\ncount = 3", "regions.phi_o"),
+            ("[regions]\norder = [0, 1, 2, 3]", "regions.order"),
+            ("[regions]\norder = [0, 1, 2, 3, 3]", "regions.order"),
+            ("[regions]\norder = [1, 2, 3, 4, 5]", "regions.order"),
             ("[matching]\npool_s = nan", "matching.pool_s"),
             ("[upper]\nstep_s = 45.0", "upper.step_s"),
             ("[upper]\nt_d = 20", "upper.t_d"),

@@ -184,9 +184,13 @@ pub(super) fn partition_map(path: &Path, city: &City) -> Result<(), FigureError>
         let mut chart = map_chart(
             root,
             format!(
-                "k-means partition of the road network into {} regions ({}; numbered west to east)",
+                "k-means partition of the road network into {} regions ({}; numbered {})",
                 members.len(),
-                city.scenario.name
+                city.scenario.name,
+                match &city.scenario.regions.order {
+                    Some(order) => format!("{order:?} from the west"),
+                    None => "west to east".to_string(),
+                }
             ),
             20,
             x.clone(),
