@@ -14,9 +14,12 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 fn futian(test: &str) -> Option<City> {
+    city("scenarios/shenzhen-futian.toml", test)
+}
+
+fn city(file: &str, test: &str) -> Option<City> {
     let dir = data_dir(test)?;
-    let scenario = Scenario::read(&workspace_file("scenarios/shenzhen-futian.toml"))
-        .unwrap_or_else(|e| panic!("{e}"));
+    let scenario = Scenario::read(&workspace_file(file)).unwrap_or_else(|e| panic!("{e}"));
     match City::load(&scenario, Some(&dir)) {
         Ok(city) => Some(city),
         Err(e) => panic!("{e}"),
@@ -52,6 +55,40 @@ fn futian_city_matches_the_data_and_the_paper_shares() {
     }
     let od = city.od.as_ref().map_or(0.0, |od| od.trips_kept);
     assert!(od > 20_000.0, "{od} OD trips kept");
+    let (phi_o, phi_d) = city.demand.shares();
+    for (got, want) in phi_o.iter().chain(&phi_d).zip(
+        amod_city::scenario::PAPER_PHI_O
+            .iter()
+            .chain(&amod_city::scenario::PAPER_PHI_D),
+    ) {
+        assert!((got - want).abs() < 0.005, "{phi_o:?} {phi_d:?}");
+    }
+    let requests = city.requests(1);
+    let load = city.offered_load(&requests, city.scenario.fleet.vehicles);
+    assert!((load - 0.8).abs() < 0.03, "offered load {load}");
+}
+
+/// The paper's own network: its counts, and regions numbered as the
+/// paper's (the order whose L^IJ matches the paper's best is the one the
+/// scenario sets), each with the paper's shares.
+#[test]
+fn the_paper_network_has_the_papers_counts_and_numbering() {
+    let test = "the_paper_network_has_the_papers_counts_and_numbering";
+    let Some(city) = city("scenarios/shenzhen-paper.toml", test) else {
+        return;
+    };
+    assert_eq!(city.network.node_count(), 1858);
+    assert_eq!(city.network.edge_count(), 2 * 2013);
+    let Some(order) = city.scenario.regions.order.clone() else {
+        panic!("the paper scenario numbers its regions");
+    };
+    // In the numbering in use the best match is the identity: the scenario's
+    // order is the best one.
+    let Some(best) = regions::best_match(&city.transfer_km, &regions::PAPER_L_KM) else {
+        panic!("five regions");
+    };
+    assert_eq!(best.order, vec![0, 1, 2, 3, 4], "scenario order {order:?}");
+    assert!(best.correlation > 0.95, "{best:?}");
     let (phi_o, phi_d) = city.demand.shares();
     for (got, want) in phi_o.iter().chain(&phi_d).zip(
         amod_city::scenario::PAPER_PHI_O
