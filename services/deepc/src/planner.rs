@@ -269,7 +269,7 @@ impl Planner {
         let mut instance = None;
         // Whether u_next is a solver's answer (not θ · e of a random plan).
         let solved = deepc.is_some();
-        let (theta, u_next, status, solve_us) = match deepc {
+        let parts = match deepc {
             None => random_plan(self.seed, next, &e),
             Some(settings) => {
                 let forecast = match settings.forecast {
@@ -299,10 +299,12 @@ impl Planner {
         self.warmup_at.retain(|&s, _| s > step);
         // Forecasts for steps already planned can never be used.
         self.forecasts.retain(|&s, _| s > next);
+        let status = parts.status;
         let plan = TransferPlan {
             step: next,
             regions: r as u32,
-            transfers: u_next
+            transfers: parts
+                .u
                 .iter()
                 .map(|&u| {
                     if solved {
@@ -313,21 +315,21 @@ impl Planner {
                     }
                 })
                 .collect(),
-            ratios: theta,
+            ratios: parts.theta,
             status: status as i32,
-            objective: 0.0,
-            optimum: u_next.clone(),
-            solve_time_us: solve_us,
+            objective: parts.objective,
+            optimum: parts.u.clone(),
+            solve_time_us: parts.solve_us,
         };
         tracing::debug!(step = plan.step, status = ?status, "plan made");
         self.output.plans += 1;
         self.output.log.push(PlanRecord {
             step: next,
-            optimum: u_next.clone(),
+            optimum: parts.u.clone(),
             status,
-            solve_us,
+            solve_us: parts.solve_us,
         });
-        window.next_u = Some((u_next, e));
+        window.next_u = Some((parts.u, e));
         let mut actions = vec![Action::Publish(plan), Action::SaveWindow(window.clone())];
         actions.extend(instance.map(Action::RecordInstance));
         actions

@@ -6,8 +6,21 @@ use amod_proto::v1::{self, DemandForecast};
 use crate::data::Step;
 use crate::{DeepcSettings, DualSolver};
 
-/// A plan's parts: `(θ, u*, status, solve µs)`.
-pub(crate) type PlanParts = (Vec<f64>, Vec<f64>, v1::SolverStatus, u64);
+/// A plan's parts.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct PlanParts {
+    /// θ, R × R.
+    pub theta: Vec<f64>,
+    /// u* of the first step, R × R.
+    pub u: Vec<f64>,
+    /// How it was made.
+    pub status: v1::SolverStatus,
+    /// Solve time, µs.
+    pub solve_us: u64,
+    /// The DeePC objective at the optimum (0 for a random plan or one
+    /// that moves nobody: there is no optimum).
+    pub objective: f64,
+}
 
 /// Random ratios for step `step` (drawn from the run's `seed`) and
 /// `u = θ · e` row-wise: the data-collection policy.
@@ -16,10 +29,16 @@ pub(crate) fn random_plan(seed: u64, step: u64, e: &[f64]) -> PlanParts {
     let mut rng = amod_city::rng::stream(seed, &format!("random-plan/{step}"));
     let theta = crate::random_ratios(&mut rng, r);
     let u: Vec<f64> = (0..r * r).map(|k| theta[k] * e[k / r]).collect();
-    (theta, u, v1::SolverStatus::Solved, 0)
+    PlanParts {
+        theta,
+        u,
+        status: v1::SolverStatus::Solved,
+        solve_us: 0,
+        objective: 0.0,
+    }
 }
 
-/// The DeePC plan for the next step: `(θ, u*, status, solve µs)`. Until
+/// The DeePC plan for the next step. Until
 /// T_ini steps are known, or when the solve fails, nobody moves (θ = I,
 /// u = diag(e)).
 pub(crate) fn deepc_plan(
@@ -30,17 +49,19 @@ pub(crate) fn deepc_plan(
     warm: &mut amod_deepc_core::WarmStart,
 ) -> PlanParts {
     let r = e.len();
-    let stay = |status| {
-        let theta = (0..r * r)
+    let stay = |status, solve_us| PlanParts {
+        theta: (0..r * r)
             .map(|k| if k / r == k % r { 1.0 } else { 0.0 })
-            .collect();
-        let u = (0..r * r)
+            .collect(),
+        u: (0..r * r)
             .map(|k| if k / r == k % r { e[k / r] } else { 0.0 })
-            .collect();
-        (theta, u, status, 0)
+            .collect(),
+        status,
+        solve_us,
+        objective: 0.0,
     };
     if past.len() < settings.t_ini || forecast.horizon as usize != settings.horizon {
-        return stay(v1::SolverStatus::Failed);
+        return stay(v1::SolverStatus::Failed, 0);
     }
     let online = Online {
         past: past.iter().map(Step::sample).collect(),
@@ -71,8 +92,13 @@ pub(crate) fn deepc_plan(
         amod_deepc_core::SolveStatus::Failed => v1::SolverStatus::Failed,
     };
     if !plan.status.is_usable() {
-        let (theta, u, _, _) = stay(status);
-        return (theta, u, status, solve_us);
+        return stay(status, solve_us);
     }
-    (plan.ratios, plan.optimum[0].clone(), status, solve_us)
+    PlanParts {
+        u: plan.optimum[0].clone(),
+        theta: plan.ratios,
+        status,
+        solve_us,
+        objective: plan.objective,
+    }
 }

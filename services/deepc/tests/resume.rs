@@ -346,4 +346,7 @@ fn a_recorded_instance_reproduces_its_plan() {
     let again = model.solve(&online, 10.0);
     assert_eq!(again.optimum[0], plan.optimum);
     assert_eq!(again.ratios, plan.ratios);
+    // The plan carries the objective at its optimum.
+    assert_eq!(plan.objective, again.objective);
+    assert!(plan.objective != 0.0);
 }
