@@ -26,6 +26,22 @@ fn city(file: &str, test: &str) -> Option<City> {
     }
 }
 
+/// The demand model has the paper's regional shares (within 0.005) and the
+/// window's requests the paper's offered load (0.8 ± 0.03).
+fn has_the_paper_shares_and_load(city: &City) {
+    let (phi_o, phi_d) = city.demand.shares();
+    for (got, want) in phi_o.iter().chain(&phi_d).zip(
+        amod_city::scenario::PAPER_PHI_O
+            .iter()
+            .chain(&amod_city::scenario::PAPER_PHI_D),
+    ) {
+        assert!((got - want).abs() < 0.005, "{phi_o:?} {phi_d:?}");
+    }
+    let requests = city.requests(1);
+    let load = city.offered_load(&requests, city.scenario.fleet.vehicles);
+    assert!((load - 0.8).abs() < 0.03, "offered load {load}");
+}
+
 #[test]
 fn futian_city_matches_the_data_and_the_paper_shares() {
     let Some(city) = futian("futian_city_matches_the_data_and_the_paper_shares") else {
@@ -55,17 +71,7 @@ fn futian_city_matches_the_data_and_the_paper_shares() {
     }
     let od = city.od.as_ref().map_or(0.0, |od| od.trips_kept);
     assert!(od > 20_000.0, "{od} OD trips kept");
-    let (phi_o, phi_d) = city.demand.shares();
-    for (got, want) in phi_o.iter().chain(&phi_d).zip(
-        amod_city::scenario::PAPER_PHI_O
-            .iter()
-            .chain(&amod_city::scenario::PAPER_PHI_D),
-    ) {
-        assert!((got - want).abs() < 0.005, "{phi_o:?} {phi_d:?}");
-    }
-    let requests = city.requests(1);
-    let load = city.offered_load(&requests, city.scenario.fleet.vehicles);
-    assert!((load - 0.8).abs() < 0.03, "offered load {load}");
+    has_the_paper_shares_and_load(&city);
 }
 
 /// The paper's own network: its counts, and regions numbered as the
@@ -89,17 +95,7 @@ fn the_paper_network_has_the_papers_counts_and_numbering() {
     };
     assert_eq!(best.order, vec![0, 1, 2, 3, 4], "scenario order {order:?}");
     assert!(best.correlation > 0.95, "{best:?}");
-    let (phi_o, phi_d) = city.demand.shares();
-    for (got, want) in phi_o.iter().chain(&phi_d).zip(
-        amod_city::scenario::PAPER_PHI_O
-            .iter()
-            .chain(&amod_city::scenario::PAPER_PHI_D),
-    ) {
-        assert!((got - want).abs() < 0.005, "{phi_o:?} {phi_d:?}");
-    }
-    let requests = city.requests(1);
-    let load = city.offered_load(&requests, city.scenario.fleet.vehicles);
-    assert!((load - 0.8).abs() < 0.03, "offered load {load}");
+    has_the_paper_shares_and_load(&city);
 }
 
 #[test]
