@@ -93,6 +93,13 @@ pub struct NetworkReport {
     pub od_trips_dropped: f64,
     /// OD row ends farther than the threshold from the network.
     pub od_ends_dropped: u64,
+    /// Nodes that are a request's origin with non-zero probability.
+    pub demand_origin_nodes: usize,
+    /// Nodes that are a request's destination with non-zero probability.
+    pub demand_destination_nodes: usize,
+    /// OD cells whose ends land on their nearest node because they hold
+    /// none (`demand.od_ends = "cell"`; 0 otherwise).
+    pub od_fallback_cells: usize,
     /// Default road speed after calibration, km/h.
     pub speed_kmh: f64,
     /// Factor applied to the configured speeds.
@@ -156,6 +163,8 @@ impl NetworkReport {
             / count
             / 60.0;
         let od = city.od.as_ref();
+        let spread = city.spread_od.as_ref();
+        let positive = |p: &[f64]| p.iter().filter(|&&x| x > 0.0).count();
         Self {
             scenario: scenario.name.clone(),
             seed,
@@ -187,10 +196,15 @@ impl NetworkReport {
             phi_d_sampled,
             requests: window.len(),
             requests_total: requests.len(),
-            od_trips_kept: od.map_or(0.0, |o| o.trips_kept),
-            od_trips_same_node: od.map_or(0.0, |o| o.trips_same_node),
-            od_trips_dropped: od.map_or(0.0, |o| o.trips_dropped),
-            od_ends_dropped: od.map_or(0, |o| o.ends_dropped),
+            od_trips_kept: spread.map_or(od.map_or(0.0, |o| o.trips_kept), |s| s.trips_kept),
+            od_trips_same_node: spread
+                .map_or(od.map_or(0.0, |o| o.trips_same_node), |s| s.trips_same_node),
+            od_trips_dropped: spread
+                .map_or(od.map_or(0.0, |o| o.trips_dropped), |s| s.trips_dropped),
+            od_ends_dropped: spread.map_or(od.map_or(0, |o| o.ends_dropped), |s| s.ends_dropped),
+            demand_origin_nodes: positive(&city.demand.origin_probability()),
+            demand_destination_nodes: positive(&city.demand.destination_probability()),
+            od_fallback_cells: spread.map_or(0, |s| s.cells.iter().filter(|c| c.fallback).count()),
             speed_kmh: city.speed_kmh(),
             speed_factor: city.speed_factor,
             offered_load: city.offered_load(&requests, scenario.fleet.vehicles),
@@ -302,6 +316,20 @@ impl NetworkReport {
             self.od_trips_same_node,
             self.od_trips_dropped,
             self.od_ends_dropped
+        );
+        let _ = writeln!(
+            s,
+            "  demand on {} origin and {} destination nodes{}",
+            self.demand_origin_nodes,
+            self.demand_destination_nodes,
+            if self.od_fallback_cells > 0 {
+                format!(
+                    " ({} OD cells without a node fall back to their nearest)",
+                    self.od_fallback_cells
+                )
+            } else {
+                String::new()
+            }
         );
         let _ = writeln!(
             s,

@@ -96,6 +96,30 @@ fn the_paper_network_has_the_papers_counts_and_numbering() {
     assert_eq!(best.order, vec![0, 1, 2, 3, 4], "scenario order {order:?}");
     assert!(best.correlation > 0.95, "{best:?}");
     has_the_paper_shares_and_load(&city);
+    // Demand on the streets: every node that receives weight lies in its
+    // end's cell (or is a cell's fallback), and nearly every node is an origin.
+    let Some(spread) = &city.spread_od else {
+        panic!("the paper scenario spreads its OD ends");
+    };
+    let step = city.scenario.demand.od_cell_deg;
+    for cell in &spread.cells {
+        for &v in &cell.nodes {
+            let pos = city.network.nodes()[v as usize].pos;
+            assert!(
+                cell.fallback
+                    || ((pos.lon - cell.centre[0]).abs() <= step[0] / 2.0 + 1e-12
+                        && (pos.lat - cell.centre[1]).abs() <= step[1] / 2.0 + 1e-12),
+                "{cell:?}"
+            );
+        }
+    }
+    let origins = city
+        .demand
+        .origin_probability()
+        .iter()
+        .filter(|&&p| p > 0.0)
+        .count();
+    assert!(origins >= 1700, "{origins} origin nodes");
 }
 
 #[test]

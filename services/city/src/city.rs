@@ -79,6 +79,8 @@ pub struct City {
     pub demand: DemandModel,
     /// The OD table as snapped, when one is used.
     pub od: Option<SnappedOd>,
+    /// The OD table spread over its cells, with `demand.od_ends = "cell"`.
+    pub spread_od: Option<demand::SpreadOd>,
     /// The time-of-day profile, when one is used.
     pub profile: Option<HourlyProfile>,
     /// When requests are issued.
@@ -174,10 +176,25 @@ impl City {
         let start = Instant::now();
         let d = &scenario.demand;
         let (phi_o, phi_d) = (&scenario.regions.phi_o, &scenario.regions.phi_d);
+        let mut spread_od = None;
         let od = match &d.od_file {
             Some(file) => {
                 let path = Scenario::resolve("demand.od_file", file, data_dir)?;
                 let rows = demand::read_od_csv(&path)?;
+                if d.od_ends == crate::scenario::OdEnds::Cell && d.source == DemandSource::Od {
+                    let spread = demand::spread_od(&network, &rows, d.snap_max_m, d.od_cell_deg);
+                    if spread.pairs.is_empty() {
+                        return Err(DemandError::NothingUsable {
+                            path,
+                            reason: format!(
+                                "none of its {} rows has both ends in a cell of the network or within {} m of it",
+                                spread.rows, d.snap_max_m
+                            ),
+                        }
+                        .into());
+                    }
+                    spread_od = Some(spread);
+                }
                 let snapped = demand::snap_od(&network, &rows, d.snap_max_m);
                 if snapped.pairs.is_empty() {
                     return Err(DemandError::NothingUsable {
@@ -194,11 +211,14 @@ impl City {
             None => None,
         };
         let n = network.node_count();
-        let model = match (d.source, &od) {
-            (DemandSource::Od, Some(od)) => {
+        let model = match (d.source, &od, &spread_od) {
+            (DemandSource::Od, _, Some(spread)) => {
+                DemandModel::from_cells(spread, &partition, phi_o, phi_d)?
+            }
+            (DemandSource::Od, Some(od), None) => {
                 DemandModel::from_pairs(&od.pairs, &partition, phi_o, phi_d)?
             }
-            (_, Some(od)) => {
+            (_, Some(od), _) => {
                 let (mut origins, mut destinations) = (vec![0.0; n], vec![0.0; n]);
                 for p in &od.pairs {
                     origins[p.origin as usize] += p.trips;
@@ -209,7 +229,7 @@ impl City {
                     demand::smoothed_density(&network, &destinations, d.density_bandwidth_m);
                 DemandModel::generated(&partition, origins, destinations, phi_o, phi_d)?
             }
-            (_, None) => {
+            (_, None, _) => {
                 let weights = activity.clone().unwrap_or_else(|| vec![1.0; n]);
                 DemandModel::generated(&partition, weights.clone(), weights, phi_o, phi_d)?
             }
@@ -267,6 +287,7 @@ impl City {
             transfer_km,
             demand: model,
             od,
+            spread_od,
             profile,
             issue_times,
             density,

@@ -211,6 +211,25 @@ pub struct DemandConfig {
     pub window_start_hour: f64,
     /// Standard deviation of the Gaussian kernel smoothing the demand density φ, metres.
     pub density_bandwidth_m: f64,
+    /// Where an OD table's ends land: `nearest`, the node nearest the
+    /// cell's centre (within `snap_max_m`); or `cell`, a node inside the
+    /// cell, drawn by its share of the cell's street length (the nearest
+    /// node only where the cell holds none).
+    pub od_ends: OdEnds,
+    /// The OD grid's step, `[longitude, latitude]` degrees: a cell is its
+    /// centre ± half a step (`od_ends = "cell"`).
+    pub od_cell_deg: [f64; 2],
+}
+
+/// Where an OD table's ends land.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum OdEnds {
+    /// On the node nearest the cell's centre.
+    #[default]
+    Nearest,
+    /// On the nodes inside the cell, by street length.
+    Cell,
 }
 
 impl Default for DemandConfig {
@@ -224,6 +243,8 @@ impl Default for DemandConfig {
             profile: ProfileKind::Constant,
             window_start_hour: 8.0,
             density_bandwidth_m: 250.0,
+            od_ends: OdEnds::Nearest,
+            od_cell_deg: [0.004873, 0.004497],
         }
     }
 }

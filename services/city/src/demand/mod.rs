@@ -8,6 +8,7 @@
 //! requests, and the density. Every public item is re-exported here, as
 //! `amod_city::demand::X`.
 
+mod cells;
 mod csv_input;
 mod density;
 mod ipf;
@@ -18,6 +19,7 @@ mod requests;
 
 use std::path::PathBuf;
 
+pub use cells::{Cell, CellPair, SpreadOd, spread_od};
 pub use density::smoothed_density;
 pub use ipf::{IpfResult, ipf};
 pub use model::{CALIBRATION_MAX_ITERATIONS, CALIBRATION_TOLERANCE, DemandModel};

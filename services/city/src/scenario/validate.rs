@@ -125,6 +125,8 @@ impl Scenario {
             ));
         }
         non_negative("demand.density_bandwidth_m", d.density_bandwidth_m)?;
+        positive("demand.od_cell_deg[0]", d.od_cell_deg[0])?;
+        positive("demand.od_cell_deg[1]", d.od_cell_deg[1])?;
         if self.fleet.vehicles == 0 {
             return Err(invalid("fleet.vehicles", "must be at least 1 (got 0)"));
         }

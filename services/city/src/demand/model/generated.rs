@@ -124,6 +124,22 @@ impl PairDistribution for Generated {
         p
     }
 
+    fn destination_probability(&self, regions: &Regions) -> Vec<f64> {
+        let mut p = vec![0.0; regions.region_of.len()];
+        let m = self.regional_matrix(regions);
+        for (j, nodes) in self.members.iter().enumerate() {
+            let share: f64 = m.iter().map(|row| row[j]).sum();
+            let mass: f64 = nodes
+                .iter()
+                .map(|&v| self.destination_weight[v as usize])
+                .sum();
+            for &v in nodes {
+                p[v as usize] = share * self.destination_weight[v as usize] / mass;
+            }
+        }
+        p
+    }
+
     fn expected(&self, regions: &Regions, value: impl Fn(u32, u32) -> f64) -> f64 {
         let (origin_weight, destination_weight) = (&self.origin_weight, &self.destination_weight);
         let members = &self.members;

@@ -4,14 +4,16 @@
 //! ([`pairs`]), and pairs generated from node weights on any network
 //! ([`generated`]).
 
+mod cells;
 mod generated;
 mod pairs;
 
 use rand::Rng;
 
-use super::{DemandError, IpfResult, OdPair};
+use super::{DemandError, IpfResult, OdPair, SpreadOd};
 use crate::paths::AllPairs;
 use crate::regions::Partition;
+use cells::CellPairs;
 use generated::Generated;
 use pairs::RealPairs;
 
@@ -46,6 +48,8 @@ enum ModelKind {
     /// Generated: region pair from a calibrated R × R matrix, then origin and
     /// destination nodes inside the regions by their own weights.
     Generated(Generated),
+    /// Real cell pairs, their ends spread over the streets of their cells.
+    Cells(CellPairs),
 }
 
 /// What every kind of model answers, each in its own way; [`DemandModel`]
@@ -59,6 +63,8 @@ trait PairDistribution {
     fn regional_matrix(&self, regions: &Regions) -> Vec<Vec<f64>>;
     /// Probability of each node being a request's origin.
     fn origin_probability(&self, regions: &Regions) -> Vec<f64>;
+    /// Probability of each node being a request's destination.
+    fn destination_probability(&self, regions: &Regions) -> Vec<f64>;
     /// Exact expectation of `value(origin, destination)` over the pairs drawn.
     fn expected(&self, regions: &Regions, value: impl Fn(u32, u32) -> f64) -> f64;
 }
@@ -111,6 +117,20 @@ impl DemandModel {
         Ok(Self::new(ModelKind::Pairs(kind), partition, calibration))
     }
 
+    /// Real OD cell pairs ([`SpreadOd`]), each end spread over the nodes of
+    /// its cell by street length, reweighted by IPF so that the regional
+    /// shares equal `phi_o` and `phi_d` (`model/cells.rs`).
+    pub fn from_cells(
+        spread: &SpreadOd,
+        partition: &Partition,
+        phi_o: &[f64],
+        phi_d: &[f64],
+    ) -> Result<Self, DemandError> {
+        check_shares(partition.count(), phi_o, phi_d)?;
+        let (kind, calibration) = CellPairs::calibrated(spread, partition, phi_o, phi_d)?;
+        Ok(Self::new(ModelKind::Cells(kind), partition, calibration))
+    }
+
     /// A generated model for any network: the region pair is drawn from the
     /// `R × R` matrix IPF makes of the seed `m^O_I · m^D_J` (the total origin /
     /// destination weight of each region), then the origin within its region
@@ -155,6 +175,7 @@ impl DemandModel {
         match &self.kind {
             ModelKind::Pairs(kind) => kind.sample_pair(&self.regions, rng),
             ModelKind::Generated(kind) => kind.sample_pair(&self.regions, rng),
+            ModelKind::Cells(kind) => kind.sample_pair(&self.regions, rng),
         }
     }
 
@@ -163,6 +184,7 @@ impl DemandModel {
         match &self.kind {
             ModelKind::Pairs(kind) => kind.regional_matrix(&self.regions),
             ModelKind::Generated(kind) => kind.regional_matrix(&self.regions),
+            ModelKind::Cells(kind) => kind.regional_matrix(&self.regions),
         }
     }
 
@@ -180,6 +202,16 @@ impl DemandModel {
         match &self.kind {
             ModelKind::Pairs(kind) => kind.origin_probability(&self.regions),
             ModelKind::Generated(kind) => kind.origin_probability(&self.regions),
+            ModelKind::Cells(kind) => kind.origin_probability(&self.regions),
+        }
+    }
+
+    /// Probability of each node being a request's destination.
+    pub fn destination_probability(&self) -> Vec<f64> {
+        match &self.kind {
+            ModelKind::Pairs(kind) => kind.destination_probability(&self.regions),
+            ModelKind::Generated(kind) => kind.destination_probability(&self.regions),
+            ModelKind::Cells(kind) => kind.destination_probability(&self.regions),
         }
     }
 
@@ -198,6 +230,7 @@ impl DemandModel {
         match &self.kind {
             ModelKind::Pairs(kind) => kind.expected(&self.regions, value),
             ModelKind::Generated(kind) => kind.expected(&self.regions, value),
+            ModelKind::Cells(kind) => kind.expected(&self.regions, value),
         }
     }
 }

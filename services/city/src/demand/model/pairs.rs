@@ -86,6 +86,15 @@ impl PairDistribution for RealPairs {
         p
     }
 
+    fn destination_probability(&self, regions: &Regions) -> Vec<f64> {
+        let mut p = vec![0.0; regions.region_of.len()];
+        let total = self.total();
+        for pair in &self.pairs {
+            p[pair.destination as usize] += pair.trips / total;
+        }
+        p
+    }
+
     fn expected(&self, _regions: &Regions, value: impl Fn(u32, u32) -> f64) -> f64 {
         let total = self.total();
         self.pairs
