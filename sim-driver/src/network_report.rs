@@ -100,6 +100,8 @@ pub struct NetworkReport {
     /// OD cells whose ends land on their nearest node because they hold
     /// none (`demand.od_ends = "cell"`; 0 otherwise).
     pub od_fallback_cells: usize,
+    /// OD cell pairs kept (`demand.od_ends = "cell"`; 0 otherwise).
+    pub od_cell_pairs: usize,
     /// Default road speed after calibration, km/h.
     pub speed_kmh: f64,
     /// Factor applied to the configured speeds.
@@ -205,6 +207,7 @@ impl NetworkReport {
             demand_origin_nodes: positive(&city.demand.origin_probability()),
             demand_destination_nodes: positive(&city.demand.destination_probability()),
             od_fallback_cells: spread.map_or(0, |s| s.cells.iter().filter(|c| c.fallback).count()),
+            od_cell_pairs: spread.map_or(0, |s| s.pairs.len()),
             speed_kmh: city.speed_kmh(),
             speed_factor: city.speed_factor,
             offered_load: city.offered_load(&requests, scenario.fleet.vehicles),
