@@ -14,10 +14,8 @@
 
 use rand::Rng;
 
-use super::{
-    CALIBRATION_MAX_ITERATIONS, CALIBRATION_TOLERANCE, PairDistribution, Regions, cumulative, draw,
-};
-use crate::demand::{DemandError, IpfResult, SpreadOd, ipf};
+use super::{PairDistribution, Regions, cumulative, draw};
+use crate::demand::{DemandError, IpfResult, SpreadOd};
 use crate::regions::Partition;
 
 /// Draws of a node pair before giving up on a distinct one by chance (then
@@ -76,13 +74,7 @@ impl CellPairs {
                 }
             }
         }
-        let calibration = ipf(
-            &seed,
-            phi_o,
-            phi_d,
-            CALIBRATION_TOLERANCE,
-            CALIBRATION_MAX_ITERATIONS,
-        )?;
+        let calibration = super::calibrate(&seed, phi_o, phi_d)?;
         let (f, g) = (&calibration.row_factors, &calibration.col_factors);
         let role = |factors: &[f64]| -> Vec<Vec<f64>> {
             spread

@@ -4,10 +4,8 @@
 
 use rand::Rng;
 
-use super::{
-    CALIBRATION_MAX_ITERATIONS, CALIBRATION_TOLERANCE, PairDistribution, Regions, cumulative, draw,
-};
-use crate::demand::{DemandError, IpfResult, ipf};
+use super::{PairDistribution, Regions, cumulative, draw};
+use crate::demand::{DemandError, IpfResult};
 use crate::regions::Partition;
 
 /// Generated: region pair from a calibrated R × R matrix, then origin and
@@ -49,13 +47,7 @@ impl Generated {
         let seed: Vec<Vec<f64>> = (0..r)
             .map(|i| (0..r).map(|j| m_o[i] * m_d[j]).collect())
             .collect();
-        let calibration = ipf(
-            &seed,
-            phi_o,
-            phi_d,
-            CALIBRATION_TOLERANCE,
-            CALIBRATION_MAX_ITERATIONS,
-        )?;
+        let calibration = super::calibrate(&seed, phi_o, phi_d)?;
         for (i, m) in members.iter().enumerate() {
             if m.len() < 2 {
                 return Err(DemandError::Calibration(format!(

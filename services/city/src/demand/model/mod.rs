@@ -91,6 +91,17 @@ fn draw(cumulative: &[f64], rng: &mut impl Rng) -> usize {
         .min(cumulative.len().saturating_sub(1))
 }
 
+/// IPF of a regional seed matrix to the shares, at the models' tolerance.
+fn calibrate(seed: &[Vec<f64>], phi_o: &[f64], phi_d: &[f64]) -> Result<IpfResult, DemandError> {
+    super::ipf(
+        seed,
+        phi_o,
+        phi_d,
+        CALIBRATION_TOLERANCE,
+        CALIBRATION_MAX_ITERATIONS,
+    )
+}
+
 fn check_shares(regions: usize, phi_o: &[f64], phi_d: &[f64]) -> Result<(), DemandError> {
     if phi_o.len() != regions || phi_d.len() != regions {
         return Err(DemandError::Calibration(format!(

@@ -3,10 +3,8 @@
 
 use rand::Rng;
 
-use super::{
-    CALIBRATION_MAX_ITERATIONS, CALIBRATION_TOLERANCE, PairDistribution, Regions, cumulative, draw,
-};
-use crate::demand::{DemandError, IpfResult, OdPair, ipf};
+use super::{PairDistribution, Regions, cumulative, draw};
+use crate::demand::{DemandError, IpfResult, OdPair};
 use crate::regions::Partition;
 
 /// Real node pairs with calibrated weights.
@@ -33,13 +31,7 @@ impl RealPairs {
         for p in pairs {
             seed[region(p.origin)][region(p.destination)] += p.trips;
         }
-        let calibration = ipf(
-            &seed,
-            phi_o,
-            phi_d,
-            CALIBRATION_TOLERANCE,
-            CALIBRATION_MAX_ITERATIONS,
-        )?;
+        let calibration = super::calibrate(&seed, phi_o, phi_d)?;
         let pairs: Vec<OdPair> = pairs
             .iter()
             .map(|p| OdPair {
