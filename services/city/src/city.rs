@@ -77,7 +77,8 @@ pub struct City {
     pub transfer_km: Vec<Vec<f64>>,
     /// The calibrated demand model.
     pub demand: DemandModel,
-    /// The OD table as snapped, when one is used.
+    /// The OD table as snapped, when one is used and its ends are snapped
+    /// (not with `demand.od_ends = "cell"`: then `spread_od`).
     pub od: Option<SnappedOd>,
     /// The OD table spread over its cells, with `demand.od_ends = "cell"`.
     pub spread_od: Option<demand::SpreadOd>,
@@ -177,39 +178,36 @@ impl City {
         let d = &scenario.demand;
         let (phi_o, phi_d) = (&scenario.regions.phi_o, &scenario.regions.phi_d);
         let mut spread_od = None;
-        let od = match &d.od_file {
-            Some(file) => {
-                let path = Scenario::resolve("demand.od_file", file, data_dir)?;
-                let rows = demand::read_od_csv(&path)?;
-                if d.od_ends == crate::scenario::OdEnds::Cell && d.source == DemandSource::Od {
-                    let spread = demand::spread_od(&network, &rows, d.snap_max_m, d.od_cell_deg);
-                    if spread.pairs.is_empty() {
-                        return Err(DemandError::NothingUsable {
-                            path,
-                            reason: format!(
-                                "none of its {} rows has both ends in a cell of the network or within {} m of it",
-                                spread.rows, d.snap_max_m
-                            ),
-                        }
-                        .into());
-                    }
-                    spread_od = Some(spread);
-                }
+        let mut od = None;
+        if let Some(file) = &d.od_file {
+            let path = Scenario::resolve("demand.od_file", file, data_dir)?;
+            let rows = demand::read_od_csv(&path)?;
+            // Cell ends replace the snapping; otherwise the table is snapped.
+            let spread_cells =
+                d.od_ends == crate::scenario::OdEnds::Cell && d.source == DemandSource::Od;
+            let (usable, reason) = if spread_cells {
+                let spread = demand::spread_od(&network, &rows, d.snap_max_m, d.od_cell_deg);
+                let usable = !spread.pairs.is_empty();
+                spread_od = Some(spread);
+                (usable, "has both ends in a cell of the network or within")
+            } else {
                 let snapped = demand::snap_od(&network, &rows, d.snap_max_m);
-                if snapped.pairs.is_empty() {
-                    return Err(DemandError::NothingUsable {
-                        path,
-                        reason: format!(
-                            "none of its {} rows has both ends within {} m of the network",
-                            snapped.rows, d.snap_max_m
-                        ),
-                    }
-                    .into());
+                let usable = !snapped.pairs.is_empty();
+                od = Some(snapped);
+                (usable, "has both ends within")
+            };
+            if !usable {
+                return Err(DemandError::NothingUsable {
+                    path,
+                    reason: format!(
+                        "none of its {} rows {reason} {} m of the network",
+                        rows.len(),
+                        d.snap_max_m
+                    ),
                 }
-                Some(snapped)
+                .into());
             }
-            None => None,
-        };
+        }
         let n = network.node_count();
         let model = match (d.source, &od, &spread_od) {
             (DemandSource::Od, _, Some(spread)) => {
