@@ -360,7 +360,10 @@ impl Default for LowerConfig {
     }
 }
 
+mod overrides;
 mod validate;
+
+pub use overrides::Override;
 
 /// Largest number of regions (the protocol's limit).
 pub const MAX_REGIONS: usize = 64;

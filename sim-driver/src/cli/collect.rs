@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use amod_bus::Shutdown;
-use amod_city::{City, Scenario};
+use amod_city::City;
 use anyhow::Context;
 
 use super::{ScenarioArgs, progress_printer};
@@ -33,7 +33,7 @@ pub struct CollectArgs {
 /// Collects the data, writes it, and reports whether it is persistently
 /// exciting (a warning on stderr when it is not).
 pub async fn run(args: &CollectArgs) -> anyhow::Result<()> {
-    let mut scenario = Scenario::read(&args.scenario.scenario)?;
+    let mut scenario = args.scenario.scenario()?;
     let steps = args.steps.unwrap_or(scenario.upper.t_d);
     if steps == 0 {
         anyhow::bail!("--steps must be at least 1");

@@ -13,6 +13,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use amod_bus::Shutdown;
+use amod_city::scenario::Override;
 use amod_city::{City, Scenario};
 use anyhow::Context;
 use clap::{Parser, Subcommand};
@@ -85,13 +86,25 @@ struct ScenarioArgs {
     /// Directory against which the scenario's relative data paths are resolved.
     #[arg(long, value_name = "DIR", env = "AMOD_DATA_DIR")]
     data_dir: Option<PathBuf>,
+    /// Sets one scenario key over the file's value, checked as if written in
+    /// the file (repeatable; a later one wins), e.g. `--set
+    /// demand.profile=trips --set fleet.vehicles=450`. VALUE is TOML; a bare
+    /// word is a string. Results then carry the scenario's `name`: set it too
+    /// (`--set name=…`) to tell the outputs apart.
+    #[arg(long = "set", value_name = "KEY=VALUE", value_parser = Override::parse)]
+    overrides: Vec<Override>,
 }
 
 impl ScenarioArgs {
+    /// The scenario file with the `--set` overrides applied.
+    fn scenario(&self) -> anyhow::Result<Scenario> {
+        Ok(Scenario::read_with(&self.scenario, &self.overrides)?)
+    }
+
     /// The city of the scenario file, its data paths resolved against
     /// `--data-dir`.
     fn load(&self) -> anyhow::Result<City> {
-        let scenario = Scenario::read(&self.scenario)?;
+        let scenario = self.scenario()?;
         City::load(&scenario, self.data_dir.as_deref())
             .with_context(|| format!("cannot load the city of {}", self.scenario.display()))
     }
