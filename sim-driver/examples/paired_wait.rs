@@ -1,13 +1,15 @@
 //! Diagnostic: waiting times of the same requests under two policies.
 //!
-//! `cargo run --release -p sim-driver --example paired_wait -- SCENARIO SEED`
-//! (relative data paths against `AMOD_DATA_DIR`). Prints, for `none` and
+//! `cargo run --release -p sim-driver --example paired_wait -- SCENARIO SEED [nearest|cell]`
+//! (relative data paths against `AMOD_DATA_DIR`; the third argument
+//! overrides the scenario's `demand.od_ends`). Prints, for `none` and
 //! `lower`, the mean wait over all answered requests, and over the requests
 //! both answered, with the mean match delay and pickup drive split out; the
-//! mean of each policy's k shortest waits (k = the smaller answered count);
-//! and the same per origin region.
+//! share of answered requests whose vehicle stood on the origin node when
+//! matched (a pickup drive of 0 s); and the same per origin region.
 
 use amod_bus::Shutdown;
+use amod_city::scenario::OdEnds;
 use amod_city::{City, Scenario};
 use sim_driver::experiment::{Link, job_settings, run_embedded};
 use sim_driver::run::Policy;
@@ -20,7 +22,13 @@ async fn main() -> anyhow::Result<()> {
         .next()
         .unwrap_or_else(|| "scenarios/builtin.toml".into());
     let seed: u64 = args.next().map_or(Ok(1), |s| s.parse())?;
-    let scenario = Scenario::read(std::path::Path::new(&path))?;
+    let mut scenario = Scenario::read(std::path::Path::new(&path))?;
+    match args.next().as_deref() {
+        None => {}
+        Some("nearest") => scenario.demand.od_ends = OdEnds::Nearest,
+        Some("cell") => scenario.demand.od_ends = OdEnds::Cell,
+        Some(other) => anyhow::bail!("od ends must be `nearest` or `cell`, not `{other}`"),
+    }
     let data = std::env::var_os("AMOD_DATA_DIR").map(std::path::PathBuf::from);
     let city = Arc::new(City::load(&scenario, data.as_deref())?);
     let mut outcomes = Vec::new();
@@ -60,13 +68,18 @@ async fn main() -> anyhow::Result<()> {
     for (policy, o) in &outcomes {
         let waits: Vec<f64> = o.iter().flatten().map(|(d, p)| d + p).collect();
         let delays: Vec<f64> = o.iter().flatten().map(|(d, _)| *d).collect();
+        // A pickup drive under a second: the vehicle was already at the origin.
+        let at_origin = o.iter().flatten().filter(|(_, p)| *p < 1.0).count();
         println!(
-            "{:<6} answered {:5}: mean wait {:6.1} s (match delay {:5.1} s + pickup drive {:6.1} s)",
+            "{:<6} answered {:5}: mean wait {:6.1} s (match delay {:5.1} s + pickup drive {:6.1} s); \
+             vehicle at the origin for {:4} ({:4.1} %)",
             policy.name(),
             waits.len(),
             mean(&waits),
             mean(&delays),
-            mean(&waits) - mean(&delays)
+            mean(&waits) - mean(&delays),
+            at_origin,
+            100.0 * at_origin as f64 / waits.len().max(1) as f64
         );
     }
     let both: Vec<usize> = (0..outcomes[0].1.len())
@@ -83,25 +96,6 @@ async fn main() -> anyhow::Result<()> {
             policy.name(),
             both.len(),
             mean(&waits)
-        );
-    }
-    // Equal-count comparison: the mean of each policy's k shortest waits,
-    // k = the smaller number answered, which removes the selection of the
-    // extra (hard) requests only one policy answers.
-    let sorted: Vec<Vec<f64>> = outcomes
-        .iter()
-        .map(|(_, o)| {
-            let mut w: Vec<f64> = o.iter().flatten().map(|(d, p)| d + p).collect();
-            w.sort_by(f64::total_cmp);
-            w
-        })
-        .collect();
-    let k = sorted.iter().map(Vec::len).min().unwrap_or(0);
-    for ((policy, _), w) in outcomes.iter().zip(&sorted) {
-        println!(
-            "{:<6} mean of its {k} shortest waits: {:6.1} s",
-            policy.name(),
-            mean(&w[..k])
         );
     }
     // Per origin region: issued, answered, mean match delay and pickup drive.
