@@ -159,3 +159,40 @@ fn missing_scenario_file_is_a_clear_error() {
     let output = amod_sim(&["network", "--scenario", "/nonexistent/amod.toml"]);
     assert_user_error(&output, "/nonexistent/amod.toml");
 }
+
+#[test]
+fn set_overrides_a_scenario_key_and_is_checked_like_the_file() {
+    let four = [
+        "network",
+        "--scenario",
+        &scenario("builtin.toml"),
+        "--json",
+        "--set",
+        "regions.count=4",
+        "--set",
+        "regions.phi_o=[0.25, 0.25, 0.25, 0.25]",
+        "--set",
+        "regions.phi_d=[0.25, 0.25, 0.25, 0.25]",
+    ];
+    let output = amod_sim(&four);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&output.stdout)
+        .unwrap_or_else(|e| panic!("stdout is not JSON: {e}"));
+    assert_eq!(json["regions"].as_array().map(|r| r.len()), Some(4));
+    assert_eq!(vector(&json, "phi_o").len(), 4);
+    let builtin = scenario("builtin.toml");
+    for (set, expected) in [
+        ("fleet.vehicles=0", "fleet.vehicles"),
+        ("demand.profil=trips", "profil"),
+        ("regions.count=4", "regions.phi_o"),
+    ] {
+        let output = amod_sim(&["network", "--scenario", &builtin, "--set", set]);
+        assert_user_error(&output, expected);
+    }
+    let output = amod_sim(&["network", "--scenario", &builtin, "--set", "fleet"]);
+    assert_user_error(&output, "KEY=VALUE");
+}
