@@ -89,8 +89,9 @@ pub async fn collect(
 /// region's target).
 pub const COLLECTION_REVISION: u32 = 3;
 
-/// Seed of the data collection (the same data serves every run's seed).
-pub const COLLECTION_SEED: u64 = 1_000_003;
+/// Seed of the data collection by default (the scenario's
+/// `upper.collection_seed` chooses it; the same data serves every run's seed).
+pub const COLLECTION_SEED: u64 = amod_city::scenario::DEFAULT_COLLECTION_SEED;
 
 /// Where collected data is cached: `AMOD_CACHE_DIR`, else `~/.cache/amod`.
 pub fn cache_dir() -> std::path::PathBuf {
@@ -103,14 +104,14 @@ pub fn cache_dir() -> std::path::PathBuf {
 }
 
 /// The cache file of the data a scenario needs: keyed by everything the
-/// collection depends on (the whole scenario with its collection time frame,
-/// the number of steps, the seed, the format version and
+/// collection depends on (the whole scenario with its collection time frame
+/// and `upper.collection_seed`, the number of steps, the format version and
 /// [`COLLECTION_REVISION`], raised when the code changes what is collected).
 pub fn cache_path(scenario: &Scenario, steps: usize) -> std::path::PathBuf {
     let mut framed = scenario.clone();
     frame(&mut framed, steps);
     let key = format!(
-        "{framed:?}|{steps}|{COLLECTION_SEED}|v{}|r{COLLECTION_REVISION}",
+        "{framed:?}|{steps}|v{}|r{COLLECTION_REVISION}",
         amod_deepc::data::VERSION
     );
     let hash = key.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
@@ -138,7 +139,8 @@ pub async fn cached_or_collect(
     let mut framed = scenario.clone();
     frame(&mut framed, steps);
     let city = Arc::new(City::load(&framed, data_dir)?);
-    let data = collect(city, COLLECTION_SEED, steps, shutdown, progress).await?;
+    let seed = scenario.upper.collection_seed;
+    let data = collect(city, seed, steps, shutdown, progress).await?;
     if let Some(dir) = path.parent() {
         let _ = std::fs::create_dir_all(dir);
     }

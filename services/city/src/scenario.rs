@@ -323,7 +323,14 @@ pub struct UpperConfig {
     pub q: Option<Vec<f64>>,
     /// R = L^IJ, km; defaults to the lengths measured on the network.
     pub r_km: Option<Vec<Vec<f64>>>,
+    /// Seed of the data collection for DeePC: its fleet, requests and random
+    /// ratios. One collection serves every run's seed, so this is the one
+    /// draw the DeePC rows of a Table rest on.
+    pub collection_seed: u64,
 }
+
+/// The default [`UpperConfig::collection_seed`].
+pub const DEFAULT_COLLECTION_SEED: u64 = 1_000_003;
 
 impl Default for UpperConfig {
     fn default() -> Self {
@@ -337,6 +344,7 @@ impl Default for UpperConfig {
             alpha: 150.0,
             q: None,
             r_km: None,
+            collection_seed: DEFAULT_COLLECTION_SEED,
         }
     }
 }

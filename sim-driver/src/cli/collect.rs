@@ -18,10 +18,11 @@ pub struct CollectArgs {
     #[arg(long)]
     steps: Option<usize>,
     /// Seed of the fleet, the requests and the random ratios. The default is
-    /// the seed `run` collects its own (cached) data with, so that an
-    /// external `amod-deepc --data FILE` reproduces the one-process run.
-    #[arg(long, default_value_t = sim_driver::collect::COLLECTION_SEED)]
-    seed: u64,
+    /// the scenario's `upper.collection_seed` (1000003 unless set), the seed
+    /// `run` collects its own (cached) data with, so that an external
+    /// `amod-deepc --data FILE` reproduces the one-process run.
+    #[arg(long)]
+    seed: Option<u64>,
     /// The data file to write (JSON, see docs/deepc.md).
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
@@ -39,6 +40,7 @@ pub async fn run(args: &CollectArgs) -> anyhow::Result<()> {
         anyhow::bail!("--steps must be at least 1");
     }
     let step_s = scenario.upper.step_s;
+    let seed = args.seed.unwrap_or(scenario.upper.collection_seed);
     // The city is loaded from the scenario framed for collection, so not
     // through `ScenarioArgs::load`.
     sim_driver::collect::frame(&mut scenario, steps);
@@ -55,8 +57,7 @@ pub async fn run(args: &CollectArgs) -> anyhow::Result<()> {
     let mut progress = progress_printer(format!("collect {steps} steps"));
     let started = std::time::Instant::now();
     let data =
-        sim_driver::collect::collect(city.clone(), args.seed, steps, shutdown, &mut progress)
-            .await?;
+        sim_driver::collect::collect(city.clone(), seed, steps, shutdown, &mut progress).await?;
     let wall = started.elapsed().as_secs_f64();
     data.write(&args.out)?;
     let samples = data.samples();
