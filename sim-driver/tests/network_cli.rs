@@ -1,4 +1,4 @@
-//! `amod-sim network` end to end: the built-in city's report, and user errors
+//! `amod-sim` end to end: the built-in city's report, and user errors
 //! that must end with a message and a non-zero exit, never a panic.
 
 use std::path::{Path, PathBuf};
@@ -195,4 +195,59 @@ fn set_overrides_a_scenario_key_and_is_checked_like_the_file() {
     }
     let output = amod_sim(&["network", "--scenario", &builtin, "--set", "fleet"]);
     assert_user_error(&output, "KEY=VALUE");
+}
+
+/// Mistakes found only after a run would lose its results: they are refused
+/// before anything runs.
+#[test]
+fn a_bad_out_path_or_endpoint_is_refused_before_the_run() {
+    let builtin = scenario("builtin.toml");
+    let file = scratch("bad-out").join("a-file");
+    write(&file, "");
+    let inside_a_file = file.join("series");
+    let output = amod_sim(&[
+        "run",
+        "--scenario",
+        &builtin,
+        "--policy",
+        "none",
+        "--out",
+        &inside_a_file.display().to_string(),
+    ]);
+    assert_user_error(&output, "--out");
+    let output = amod_sim(&[
+        "collect",
+        "--scenario",
+        &builtin,
+        "--steps",
+        "5",
+        "--out",
+        "/nonexistent/amod/data.json",
+    ]);
+    assert_user_error(&output, "/nonexistent/amod does not exist");
+    let output = amod_sim(&[
+        "run",
+        "--scenario",
+        &builtin,
+        "--policy",
+        "none",
+        "--connect",
+        "tcp/999.1.1.1:7447",
+    ]);
+    assert_user_error(&output, "tcp/999.1.1.1:7447");
+}
+
+#[test]
+fn absurd_scenario_values_are_refused_with_their_key() {
+    let builtin = scenario("builtin.toml");
+    for (set, key) in [
+        ("fleet.vehicles=1000000000000", "fleet.vehicles"),
+        ("demand.requests_per_hour=1e12", "demand.requests_per_hour"),
+        ("time.window_s=1e13", "time.window_s"),
+        ("upper.step_s=1e12", "upper.step_s"),
+        ("upper.t_d=1000000000", "upper.t_d"),
+    ] {
+        let output = amod_sim(&["network", "--scenario", &builtin, "--set", set]);
+        assert_user_error(&output, key);
+    }
 }

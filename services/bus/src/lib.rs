@@ -77,6 +77,12 @@ impl ZenohArgs {
     /// on an ephemeral loopback port, so that peers meeting through a common
     /// one (gossip) can link to each other; then `--connect` and `--listen`.
     pub fn to_config(&self) -> Result<zenoh::Config, BusError> {
+        for endpoint in &self.connect {
+            check_endpoint("--connect", endpoint)?;
+        }
+        for endpoint in &self.listen {
+            check_endpoint("--listen", endpoint)?;
+        }
         let mut config = match &self.config {
             Some(path) => zenoh::Config::from_file(path)
                 .map_err(|e| BusError::Config(format!("{}: {e}", path.display())))?,
@@ -111,6 +117,31 @@ impl ZenohArgs {
     pub async fn open(&self) -> Result<Session, BusError> {
         open(self.to_config()?).await
     }
+}
+
+/// Refuses, at start, an endpoint Zenoh cannot parse or whose address does
+/// not resolve: Zenoh would accept it and retry it for ever, so a typo
+/// (`tcp/999.1.1.1:7447`) would leave the node waiting silently.
+fn check_endpoint(flag: &str, text: &str) -> Result<(), BusError> {
+    use std::net::ToSocketAddrs;
+    let bad = |reason: String| BusError::Config(format!("{flag} {text}: {reason}"));
+    let endpoint: zenoh::config::EndPoint = text.parse().map_err(|e| {
+        bad(format!(
+            "not a Zenoh endpoint ({e}); e.g. tcp/127.0.0.1:7447"
+        ))
+    })?;
+    let protocol = endpoint.protocol();
+    if matches!(protocol.as_str(), "tcp" | "udp" | "tls" | "quic" | "ws") {
+        let address = endpoint.address();
+        let resolved = address
+            .as_str()
+            .to_socket_addrs()
+            .map_err(|e| bad(format!("the address does not resolve ({e})")))?;
+        if resolved.count() == 0 {
+            return Err(bad("the address resolves to nothing".into()));
+        }
+    }
+    Ok(())
 }
 
 /// Whether an endpoint names this machine's loopback interface.
@@ -507,6 +538,32 @@ mod tests {
                 .contains("7001")
         );
         Ok(())
+    }
+
+    #[test]
+    fn an_endpoint_that_cannot_be_parsed_or_resolved_is_refused_at_start() {
+        for (connect, needle) in [
+            ("tcp/999.1.1.1:7447", "does not resolve"),
+            ("tcp/127.0.0.1", "does not resolve"),
+            ("127.0.0.1:7447", "not a Zenoh endpoint"),
+        ] {
+            let args = loopback_args(None, Some(connect.into()));
+            let error = args.to_config().err().map(|e| e.to_string());
+            assert!(
+                error
+                    .as_deref()
+                    .is_some_and(|e| e.contains(needle) && e.contains(connect)),
+                "{connect}: {error:?}"
+            );
+        }
+        let listen = loopback_args(Some("tcp/300.0.0.1:7447".into()), None);
+        assert!(listen.to_config().is_err());
+        for fine in ["tcp/127.0.0.1:7447", "tcp/localhost:7447", "tcp/[::1]:7447"] {
+            assert!(
+                loopback_args(None, Some(fine.into())).to_config().is_ok(),
+                "{fine}"
+            );
+        }
     }
 
     #[tokio::test]

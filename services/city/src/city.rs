@@ -270,6 +270,17 @@ impl City {
             let load = model.expected_trip_time_s(&paths) * mean_rate_per_s
                 / scenario.fleet.vehicles as f64;
             speed_factor = load / target;
+            // Finite inputs can still give a useless factor (a network whose
+            // every path is unreachable, or numbers near the bounds).
+            if !(speed_factor.is_finite() && speed_factor > 0.0) {
+                return Err(ScenarioError::Invalid {
+                    key: "network.offered_load".into(),
+                    message: format!(
+                        "cannot be reached on this network and demand: the expected load at the file's speeds is {load}"
+                    ),
+                }
+                .into());
+            }
             let speeds = network.speeds().scaled(speed_factor);
             network.set_speeds(&speeds)?;
             paths.scale_times(1.0 / speed_factor);

@@ -126,9 +126,11 @@ pub enum GraphmlError {
         /// The attribute.
         attribute: &'static str,
     },
-    /// An edge has a negative length.
-    #[error("<edge source=\"{source_id}\" target=\"{target_id}\">: length {length} is negative")]
-    NegativeLength {
+    /// An edge's length is negative or above [`MAX_EDGE_LENGTH_M`].
+    #[error(
+        "<edge source=\"{source_id}\" target=\"{target_id}\">: length {length} m is negative or longer than 1000 km"
+    )]
+    BadLength {
         /// The edge's source attribute.
         source_id: String,
         /// The edge's target attribute.
@@ -137,6 +139,10 @@ pub enum GraphmlError {
         length: f64,
     },
 }
+
+/// The longest edge a GraphML file may hold, metres (1000 km): past it the
+/// calibrated speeds and offered load stop being finite.
+pub const MAX_EDGE_LENGTH_M: f64 = 1_000_000.0;
 
 /// Splits a value that OSMnx may have written as a Python list
 /// (`"['primary', 'secondary']"`) into its items; a plain value is one item.
@@ -403,8 +409,8 @@ fn build(
             })?,
             None => haversine_m(graph.nodes[from].pos, graph.nodes[to].pos),
         };
-        if length_m < 0.0 {
-            return Err(GraphmlError::NegativeLength {
+        if !(0.0..=MAX_EDGE_LENGTH_M).contains(&length_m) {
+            return Err(GraphmlError::BadLength {
                 source_id: edge.source.clone(),
                 target_id: edge.target.clone(),
                 length: length_m,
@@ -518,6 +524,24 @@ mod tests {
             g.edges[0].length_m
         );
         Ok(())
+    }
+
+    #[test]
+    fn a_negative_or_absurd_length_is_refused_with_its_edge() {
+        for length in ["-5.0", "1e300", "2000000"] {
+            let body = format!(
+                "{}{}<edge source=\"1\" target=\"2\"><data key=\"d2\">{length}</data></edge>",
+                node(1, 114.0, 22.5),
+                node(2, 114.001, 22.5)
+            );
+            let error = parse(&doc(&body)).err().map(|e| e.to_string());
+            assert!(
+                error
+                    .as_deref()
+                    .is_some_and(|e| e.contains("source=\"1\" target=\"2\"")),
+                "{length}: {error:?}"
+            );
+        }
     }
 
     #[test]

@@ -39,6 +39,7 @@ pub async fn run(args: &CollectArgs) -> anyhow::Result<()> {
     if steps == 0 {
         anyhow::bail!("--steps must be at least 1");
     }
+    super::check_out_file(&args.out)?;
     let step_s = scenario.upper.step_s;
     let seed = args.seed.unwrap_or(scenario.upper.collection_seed);
     // The city is loaded from the scenario framed for collection, so not

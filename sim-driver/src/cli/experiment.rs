@@ -33,6 +33,7 @@ pub async fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
     if args.jobs == 0 {
         anyhow::bail!("--jobs must be at least 1");
     }
+    super::check_out_dir(&args.out)?;
     let city = Arc::new(args.scenario.load()?);
     let seeds = args
         .seeds

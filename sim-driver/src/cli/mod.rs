@@ -127,6 +127,49 @@ impl ScenarioArgs {
     }
 }
 
+/// Checks before a run that `dir` (an `--out` directory) exists or can be
+/// made and can be written, so that a run's results are never lost to a
+/// path found wrong only at its end.
+fn check_out_dir(dir: &std::path::Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("--out {}: cannot create the directory", dir.display()))?;
+    let probe = dir.join(".amod-write-check");
+    std::fs::write(&probe, b"")
+        .with_context(|| format!("--out {}: cannot write into the directory", dir.display()))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
+/// Checks before a run that the file `path` (an `--out` file) can be
+/// written: its directory exists and it is not a directory itself. Nothing
+/// is created or truncated.
+fn check_out_file(path: &std::path::Path) -> anyhow::Result<()> {
+    if path.is_dir() {
+        anyhow::bail!("--out {}: is a directory, not a file", path.display());
+    }
+    let parent = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => std::path::Path::new("."),
+    };
+    if !parent.is_dir() {
+        anyhow::bail!(
+            "--out {}: the directory {} does not exist",
+            path.display(),
+            parent.display()
+        );
+    }
+    let probe = parent.join(".amod-write-check");
+    std::fs::write(&probe, b"").with_context(|| {
+        format!(
+            "--out {}: cannot write into {}",
+            path.display(),
+            parent.display()
+        )
+    })?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
 /// A list of seeds (one clap value).
 #[derive(Debug, Clone)]
 struct Seeds(Vec<u64>);

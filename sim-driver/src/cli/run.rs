@@ -133,6 +133,9 @@ pub async fn run(args: &RunArgs) -> anyhow::Result<()> {
             "--no-clock needs --warmup idle: nodes on their own clocks cannot be told that a warm-up is in progress"
         );
     }
+    if let Some(dir) = &args.out {
+        super::check_out_dir(dir)?;
+    }
     let city = Arc::new(args.scenario.load()?);
     let settings = RunSettings {
         policy: args.policy,

@@ -141,6 +141,7 @@ pub async fn run(args: &SweepArgs) -> anyhow::Result<()> {
             }
         }
     }
+    super::check_out_dir(&common.out)?;
     let city = Arc::new(common.scenario.load()?);
     let (trigger, shutdown) = Shutdown::new();
     amod_bus::trigger_on_signals(trigger);

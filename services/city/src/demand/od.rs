@@ -23,7 +23,11 @@ pub struct OdRow {
     pub trips: f64,
 }
 
-/// Reads an OD CSV with the columns `o_lon,o_lat,d_lon,d_lat,trips`.
+/// The most trips one OD row may hold.
+pub const MAX_TRIPS_PER_ROW: f64 = 1e9;
+
+/// Reads an OD CSV with the columns `o_lon,o_lat,d_lon,d_lat,trips`
+/// (`trips` in [0, [`MAX_TRIPS_PER_ROW`]]).
 pub fn read_od_csv(path: &Path) -> Result<Vec<OdRow>, DemandError> {
     let mut reader = open_csv(path)?;
     let cols = columns(
@@ -42,13 +46,22 @@ pub fn read_od_csv(path: &Path) -> Result<Vec<OdRow>, DemandError> {
         for k in 0..5 {
             v[k] = number_field(&record, cols[k], path, names[k])?;
         }
-        if v[4] < 0.0 {
+        // Past MAX_TRIPS_PER_ROW the sums of a table could overflow to ∞ and
+        // the calibrated shares become NaN.
+        let problem = if v[4] < 0.0 {
+            Some("is negative")
+        } else if v[4] > MAX_TRIPS_PER_ROW {
+            Some("is above 1e9 trips, the most one OD row may hold")
+        } else {
+            None
+        };
+        if let Some(problem) = problem {
             return Err(DemandError::BadField {
                 path: path.to_owned(),
                 line: record.position().map_or(0, |p| p.line()),
                 column: "trips",
                 value: v[4].to_string(),
-                problem: "is negative",
+                problem,
             });
         }
         rows.push(OdRow {
@@ -136,4 +149,41 @@ pub fn snap_od(network: &Network, rows: &[OdRow], max_m: f64) -> SnappedOd {
         })
         .collect();
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn read(rows: &str) -> Result<Vec<OdRow>, DemandError> {
+        let path =
+            std::env::temp_dir().join(format!("amod-od-{}-{}.csv", std::process::id(), rows.len()));
+        std::fs::write(&path, format!("o_lon,o_lat,d_lon,d_lat,trips\n{rows}")).map_err(
+            |cause| DemandError::Io {
+                path: path.clone(),
+                cause,
+            },
+        )?;
+        let result = read_od_csv(&path);
+        let _ = std::fs::remove_file(&path);
+        result
+    }
+
+    #[test]
+    fn trips_beyond_the_bound_or_negative_are_refused_with_the_line() {
+        let fine = "114.0,22.5,114.01,22.5,3\n";
+        assert_eq!(read(fine).map(|rows| rows.len()).ok(), Some(1));
+        for bad in [
+            "114.0,22.5,114.01,22.5,1e308\n",
+            "114.0,22.5,114.01,22.5,-1\n",
+        ] {
+            let error = read(&format!("{fine}{bad}")).err().map(|e| e.to_string());
+            assert!(
+                error
+                    .as_deref()
+                    .is_some_and(|e| e.contains("line 3, column `trips`")),
+                "{bad}: {error:?}"
+            );
+        }
+    }
 }

@@ -30,6 +30,49 @@ fn non_negative(key: &str, value: f64) -> Result<(), ScenarioError> {
     Ok(())
 }
 
+/// Refuses a value above `max`, the documented bound (docs/scenarios.md):
+/// what a 24 GiB machine can hold, or far beyond any city.
+fn at_most(key: &str, value: f64, max: f64, what: &str) -> Result<(), ScenarioError> {
+    if value > max {
+        return Err(invalid(
+            key,
+            format!("must be at most {max} ({what}; got {value})"),
+        ));
+    }
+    Ok(())
+}
+
+/// Upper bounds of the scenario's numbers; see docs/scenarios.md.
+pub mod limits {
+    /// Seeds of one experiment.
+    pub const SEEDS: usize = 10_000;
+    /// Any road speed, km/h.
+    pub const SPEED_KMH: f64 = 300.0;
+    /// Vehicles of a fleet.
+    pub const VEHICLES: usize = 100_000;
+    /// Requests per hour.
+    pub const REQUESTS_PER_HOUR: f64 = 100_000.0;
+    /// Requests drawn over a whole run (warm-up, window and tail): each is
+    /// kept for the run's metrics.
+    pub const REQUESTS_PER_RUN: f64 = 10_000_000.0;
+    /// Warm-up and window, each, seconds (30 days).
+    pub const SPAN_S: f64 = 30.0 * 86_400.0;
+    /// Steps, pool and wait times, radius, seconds (one day).
+    pub const DURATION_S: f64 = 86_400.0;
+    /// Distances, metres (snap distance, density bandwidth).
+    pub const DISTANCE_M: f64 = 100_000.0;
+    /// OD grid step, degrees.
+    pub const CELL_DEG: f64 = 1.0;
+    /// Upper steps of DeePC data.
+    pub const T_D: usize = 100_000;
+    /// T_ini + N.
+    pub const DEPTH: usize = 1_000;
+    /// Bytes of the DeePC data's Hankel matrix.
+    pub const HANKEL_BYTES: f64 = 2.0 * 1024.0 * 1024.0 * 1024.0;
+    /// λ_g, λ_y, α and Q, R entries.
+    pub const WEIGHT: f64 = 1e12;
+}
+
 fn shares(key: &str, values: &[f64], count: usize) -> Result<(), ScenarioError> {
     if values.len() != count {
         return Err(invalid(
@@ -53,6 +96,13 @@ impl Scenario {
         if self.seeds.is_empty() {
             return Err(invalid("seeds", "needs at least one seed"));
         }
+        at_most(
+            "seeds",
+            self.seeds.len() as f64,
+            limits::SEEDS as f64,
+            "seeds of one experiment",
+        )?;
+        self.validate_bounds()?;
         let n = &self.network;
         match (n.source, &n.graphml) {
             (NetworkSource::Graphml, None) => {
@@ -207,5 +257,161 @@ impl Scenario {
         }
         positive("lower.radius_s", self.lower.radius_s)?;
         Ok(())
+    }
+
+    /// The upper bounds: a value past them would fail an allocation (or run
+    /// for ever) instead of being refused with its key.
+    fn validate_bounds(&self) -> Result<(), ScenarioError> {
+        let n = &self.network;
+        at_most("network.speed_kmh", n.speed_kmh, limits::SPEED_KMH, "km/h")?;
+        for (class, &kmh) in &n.speed_by_highway {
+            let key = format!("network.speed_by_highway.{class}");
+            at_most(&key, kmh, limits::SPEED_KMH, "km/h")?;
+        }
+        let d = &self.demand;
+        let metres = "metres";
+        at_most(
+            "demand.snap_max_m",
+            d.snap_max_m,
+            limits::DISTANCE_M,
+            metres,
+        )?;
+        let bandwidth = d.density_bandwidth_m;
+        at_most(
+            "demand.density_bandwidth_m",
+            bandwidth,
+            limits::DISTANCE_M,
+            metres,
+        )?;
+        for (i, &step) in d.od_cell_deg.iter().enumerate() {
+            let key = format!("demand.od_cell_deg[{i}]");
+            at_most(&key, step, limits::CELL_DEG, "degrees")?;
+        }
+        let rate = d.requests_per_hour;
+        at_most(
+            "demand.requests_per_hour",
+            rate,
+            limits::REQUESTS_PER_HOUR,
+            "per hour",
+        )?;
+        let vehicles = self.fleet.vehicles as f64;
+        at_most(
+            "fleet.vehicles",
+            vehicles,
+            limits::VEHICLES as f64,
+            "vehicles",
+        )?;
+        let t = &self.time;
+        at_most("time.window_s", t.window_s, limits::SPAN_S, "30 days")?;
+        at_most("time.warmup_s", t.warmup_s, limits::SPAN_S, "30 days")?;
+        let day = "one day";
+        let m = &self.matching;
+        at_most("matching.pool_s", m.pool_s, limits::DURATION_S, day)?;
+        at_most("matching.max_wait_s", m.max_wait_s, limits::DURATION_S, day)?;
+        let u = &self.upper;
+        at_most("upper.step_s", u.step_s, limits::DURATION_S, day)?;
+        at_most("lower.step_s", self.lower.step_s, limits::DURATION_S, day)?;
+        at_most(
+            "lower.radius_s",
+            self.lower.radius_s,
+            limits::DURATION_S,
+            day,
+        )?;
+        let run_s = t.warmup_s + t.window_s + u.horizon as f64 * u.step_s;
+        let requests = rate * run_s / 3600.0;
+        if requests > limits::REQUESTS_PER_RUN {
+            return Err(invalid(
+                "demand.requests_per_hour",
+                format!(
+                    "gives {requests:.3e} requests over the run's {run_s} s (warm-up, window and tail), more than the {:.0e} a run can keep",
+                    limits::REQUESTS_PER_RUN
+                ),
+            ));
+        }
+        at_most("upper.t_d", u.t_d as f64, limits::T_D as f64, "upper steps")?;
+        let depth = u.t_ini + u.horizon;
+        at_most(
+            "upper.t_ini",
+            depth as f64,
+            limits::DEPTH as f64,
+            "with upper.horizon",
+        )?;
+        let regions = self.regions.count.min(MAX_REGIONS);
+        let signals = regions * regions + 3 * regions - 1;
+        let columns = (u.t_d + 1).saturating_sub(depth);
+        let hankel = (depth * signals) as f64 * columns as f64 * 8.0;
+        if hankel > limits::HANKEL_BYTES {
+            return Err(invalid(
+                "upper.t_d",
+                format!(
+                    "gives a Hankel matrix of {:.1} GiB ((t_ini + horizon) · (R² + 3R − 1) rows × (t_d − t_ini − horizon + 1) columns), more than the 2 GiB allowed",
+                    hankel / 1024f64.powi(3)
+                ),
+            ));
+        }
+        let weight = "a weight";
+        at_most("upper.lambda_g", u.lambda_g, limits::WEIGHT, weight)?;
+        at_most("upper.lambda_y", u.lambda_y, limits::WEIGHT, weight)?;
+        at_most("upper.alpha", u.alpha, limits::WEIGHT, weight)?;
+        for (i, &v) in u.q.iter().flatten().enumerate() {
+            at_most(&format!("upper.q[{i}]"), v, limits::WEIGHT, weight)?;
+        }
+        for (i, row) in u.r_km.iter().flatten().enumerate() {
+            for (j, &v) in row.iter().enumerate() {
+                at_most(&format!("upper.r_km[{i}][{j}]"), v, limits::WEIGHT, "km")?;
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn refusal(text: &str) -> Option<(String, String)> {
+        match Scenario::from_toml(text, Path::new("test.toml")) {
+            Err(ScenarioError::Invalid { key, message }) => Some((key, message)),
+            _ => None,
+        }
+    }
+
+    #[test]
+    fn values_no_machine_can_hold_are_refused_with_their_key() {
+        for (text, key) in [
+            ("[fleet]\nvehicles = 1000000000000", "fleet.vehicles"),
+            (
+                "[demand]\nrequests_per_hour = 1e12",
+                "demand.requests_per_hour",
+            ),
+            ("[time]\nwindow_s = 1e13", "time.window_s"),
+            ("[upper]\nstep_s = 1e12", "upper.step_s"),
+            ("[upper]\nt_d = 1000000000", "upper.t_d"),
+            ("[upper]\nt_ini = 995", "upper.t_ini"),
+            ("[upper]\nalpha = 1e300", "upper.alpha"),
+            ("[network]\nspeed_kmh = 1e6", "network.speed_kmh"),
+            ("[lower]\nradius_s = 1e9", "lower.radius_s"),
+            (
+                "seeds = [1]\n[demand]\nsnap_max_m = 1e9",
+                "demand.snap_max_m",
+            ),
+            // Each within its own bound, together too many requests.
+            (
+                "[demand]\nrequests_per_hour = 90000.0\n[time]\nwindow_s = 2592000.0",
+                "demand.requests_per_hour",
+            ),
+            // 5 regions, depth 110: 4290 rows × 99 891 columns, 3.2 GiB.
+            ("[upper]\nt_d = 100000\nt_ini = 100", "upper.t_d"),
+        ] {
+            let refused = refusal(text);
+            assert_eq!(
+                refused.as_ref().map(|(k, _)| k.as_str()),
+                Some(key),
+                "{text:?}: {refused:?}"
+            );
+        }
+        // The bounds leave room: a month-long window, 60 000 steps of data.
+        let long = "[time]\nwindow_s = 2592000.0\n[upper]\nt_d = 60000";
+        assert_eq!(refusal(long), None);
     }
 }
