@@ -48,15 +48,26 @@ fn settings(fleet: &str, timeout: Duration) -> RunSettings {
     }
 }
 
-/// Runs the fleet against a stand-in answering for every region; with
-/// `rogue`, a third party publishes garbage on region 0's targets key at
-/// every tick.
+/// What a third party publishes on region 0's targets key at every tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Rogue {
+    Nobody,
+    /// Bytes that are no TargetBatch, and one that names no tick.
+    Garbage,
+    /// A valid, empty batch for the last tick there could ever be.
+    FarFuture,
+}
+
+/// Runs the fleet against a stand-in answering for every region, in
+/// lockstep or (`live`: simulated seconds per second) live, with `rogue`
+/// publishing at every tick.
 async fn run_with_stand_in(
     city: &Arc<City>,
     fleet_name: &str,
     behaviour: Behaviour,
     timeout: Duration,
-    rogue: bool,
+    rogue: Rogue,
+    live: Option<f64>,
 ) -> (Result<FleetStats, FleetError>, amod_sim_core::Simulator) {
     let (fleet_session, node_session) = linked_sessions().await;
     let (trigger, shutdown) = Shutdown::new();
@@ -68,7 +79,7 @@ async fn run_with_stand_in(
         behaviour,
         shutdown.clone(),
     ));
-    if rogue {
+    if rogue != Rogue::Nobody {
         let keys = amod_proto::Keys::new(fleet_name).unwrap_or_else(|e| panic!("{e}"));
         let session = node_session.clone();
         let mut stop = shutdown.clone();
@@ -81,13 +92,30 @@ async fn run_with_stand_in(
                     tick = clock.recv_async() => if tick.is_err() { return },
                     _ = stop.wait() => return,
                 }
-                // Not a TargetBatch at all, then one that names no vehicle.
-                let _ = session.put(keys.region_targets(0), vec![0xff, 0x01]).await;
-                let _ = session.put(keys.region_targets(0), Vec::<u8>::new()).await;
+                if rogue == Rogue::Garbage {
+                    // Not a TargetBatch at all, then one that names no tick.
+                    let _ = session.put(keys.region_targets(0), vec![0xff, 0x01]).await;
+                    let _ = session.put(keys.region_targets(0), Vec::<u8>::new()).await;
+                } else {
+                    let forged = amod_proto::v1::TargetBatch {
+                        tick_seq: u64::MAX,
+                        region: 0,
+                        targets: Vec::new(),
+                    };
+                    let bytes = prost::Message::encode_to_vec(&forged);
+                    let _ = session.put(keys.region_targets(0), bytes).await;
+                }
             }
         });
     }
-    let (mut sim, mut config, _) = runs::prepare(city, &settings(fleet_name, timeout));
+    let mut run_settings = settings(fleet_name, timeout);
+    if let Some(speed) = live {
+        run_settings.mode = ClockMode::Live {
+            speed,
+            publish_clock: true,
+        };
+    }
+    let (mut sim, mut config, _) = runs::prepare(city, &run_settings);
     config.expected_regions = regions;
     config.control_from_s = 0.0;
     let result = fleet::run(&fleet_session, &mut sim, &config, shutdown, &mut |_, _| {}).await;
@@ -107,7 +135,8 @@ async fn lockstep_run_with_a_stand_in_over_tcp_is_reproducible() {
         &format!("{fleet}-a"),
         Behaviour::Gather,
         Duration::from_secs(10),
-        false,
+        Rogue::Nobody,
+        None,
     )
     .await;
     let stats = first.unwrap_or_else(|e| panic!("{e}"));
@@ -126,7 +155,8 @@ async fn lockstep_run_with_a_stand_in_over_tcp_is_reproducible() {
         &format!("{fleet}-b"),
         Behaviour::Gather,
         Duration::from_secs(10),
-        false,
+        Rogue::Nobody,
+        None,
     )
     .await;
     assert!(second.is_ok());
@@ -146,7 +176,8 @@ async fn silent_node_stops_the_run_with_an_error_naming_it() {
         &fleet,
         Behaviour::Silent,
         Duration::from_millis(500),
-        false,
+        Rogue::Nobody,
+        None,
     )
     .await;
     match result {
@@ -181,7 +212,8 @@ async fn invalid_messages_are_dropped_counted_and_never_applied() {
         &fleet,
         Behaviour::Empty,
         Duration::from_secs(10),
-        true,
+        Rogue::Garbage,
+        None,
     )
     .await;
     let stats = result.unwrap_or_else(|e| panic!("{e}"));
@@ -198,4 +230,35 @@ async fn invalid_messages_are_dropped_counted_and_never_applied() {
     // The stand-in sends no targets: nothing was applied, nobody relocated.
     assert_eq!(stats.targets_applied, 0);
     assert_eq!(sim.metrics().coverage_m, 0.0);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_batch_for_a_tick_not_issued_is_refused_and_blocks_nothing() {
+    let city = short_city();
+    let fleet = format!("test-far-future-{}", std::process::id());
+    let (result, _) = run_with_stand_in(
+        &city,
+        &fleet,
+        Behaviour::Gather,
+        Duration::from_secs(10),
+        Rogue::FarFuture,
+        Some(600.0),
+    )
+    .await;
+    let stats = result.unwrap_or_else(|e| panic!("{e}"));
+    let refused = stats
+        .rejected
+        .get("region/0/targets: for a tick not issued yet")
+        .copied()
+        .unwrap_or(0);
+    assert!(refused > 0, "{:?}", stats.rejected);
+    // Taken, the forged batch would have made every later batch of region
+    // 0 stale: about one per tick.
+    assert!(
+        stats.stale_messages < stats.ticks / 4,
+        "{} stale over {} ticks",
+        stats.stale_messages,
+        stats.ticks
+    );
+    assert!(stats.targets_applied > 0);
 }

@@ -19,8 +19,10 @@
 //! slot is released, never waited for: the node never saw that tick.
 //!
 //! Every refusal of a part is decided by [`Assembler::refuses`] (which
-//! [`Assembler::slot`] asks), so that run epochs and bounded sequence
-//! windows have one place to be added.
+//! [`Assembler::slot`] asks): stale numbers, numbers more than [`WINDOW`]
+//! past the last released one, and, before anything is released, more than
+//! [`WINDOW`] numbers held. So the slots held stay bounded whatever peers
+//! send, and run epochs have one place to be added.
 
 use std::collections::BTreeMap;
 
@@ -37,11 +39,34 @@ pub trait Slot: Default {
     fn is_complete(&self) -> bool;
 }
 
+/// How far past the last released sequence number a part may be: no single
+/// message can push a node's notion of "now" ahead, and no far-future
+/// parts pile up. 120 ticks is an hour at `T_l` = 30 s; a fleet in
+/// lockstep is never more than one tick ahead, one in live mode a few.
+pub const WINDOW: u64 = 120;
+
 /// Why a part was not taken.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Refused {
     /// Its sequence number is already released or given up.
     Stale,
+    /// Its sequence number is more than [`WINDOW`] past the last released
+    /// one: forged, from another run, or from a fleet this node lost.
+    Ahead,
+    /// A node that has released nothing yet (it cannot tell which numbers
+    /// are real) already holds [`WINDOW`] sequence numbers.
+    Full,
+}
+
+impl Refused {
+    /// The reason, as counted.
+    pub fn reason(self) -> &'static str {
+        match self {
+            Refused::Stale => "stale",
+            Refused::Ahead => "too far ahead of the node's tick",
+            Refused::Full => "too many sequence numbers held before the first tick",
+        }
+    }
 }
 
 /// What [`Assembler::next`] hands back.
@@ -95,7 +120,18 @@ impl<S: Slot> Assembler<S> {
     /// Why a part of `seq` would be refused, if it would (for a node that
     /// must decide before it builds the part).
     pub fn refuses(&self, seq: u64) -> Option<Refused> {
-        (seq <= self.released).then_some(Refused::Stale)
+        if seq <= self.released {
+            Some(Refused::Stale)
+        } else if self.released > 0 && seq - self.released > WINDOW {
+            Some(Refused::Ahead)
+        } else if self.released == 0
+            && self.slots.len() >= WINDOW as usize
+            && !self.slots.contains_key(&seq)
+        {
+            Some(Refused::Full)
+        } else {
+            None
+        }
     }
 
     /// The slot of `seq`, to add a part to (created empty if needed);
@@ -163,7 +199,10 @@ impl<S: Slot> Assembler<S> {
             return None;
         }
         let slot = self.slots.remove(&seq);
-        self.slots.retain(|&s, _| s > seq);
+        // Older numbers are over; numbers past the window (taken while the
+        // node had released nothing) are dropped, so that a forged far-future
+        // slot can neither be released later nor overtake real ones.
+        self.slots.retain(|&s, _| s > seq && s - seq <= WINDOW);
         self.released = seq;
         slot
     }
@@ -293,5 +332,58 @@ mod tests {
         assert_eq!(add(&mut asm, 8, 't'), Ok(()));
         assert_eq!(asm.oldest().map(|(s, _)| s), Some(8));
         assert!(!asm.overtaken(7), "slot 8 is not complete");
+    }
+
+    #[test]
+    fn no_far_future_message_moves_the_node_or_piles_up() -> Result<(), Refused> {
+        for live in [false, true] {
+            let mut asm = Assembler::new();
+            // Before anything is released a far-future number is held (a
+            // fresh node cannot tell), but only so many of them.
+            add(&mut asm, u64::MAX, 'a')?;
+            add(&mut asm, 1_000_000_000_000, 'a')?;
+            for seq in 0..WINDOW {
+                let _ = add(&mut asm, 2_000_000_000_000 + seq, 'a');
+            }
+            assert_eq!(asm.len(), WINDOW as usize);
+            assert_eq!(add(&mut asm, 5, 'a'), Err(Refused::Full));
+            assert_eq!(add(&mut asm, u64::MAX, 'b'), Ok(()), "held already");
+            asm.clear();
+            add(&mut asm, u64::MAX, 'a')?;
+            // The real run's first tick is released; the forged slot goes.
+            for part in ['t', 'a', 'b'] {
+                add(&mut asm, 1, part)?;
+            }
+            assert_eq!(asm.next(live), Some(Next::Ready(1, ALL)));
+            assert!(asm.is_empty(), "the far slot is dropped at release");
+            // From now on only the window is open.
+            assert_eq!(add(&mut asm, 1 + WINDOW + 1, 't'), Err(Refused::Ahead));
+            assert_eq!(add(&mut asm, u64::MAX, 't'), Err(Refused::Ahead));
+            add(&mut asm, 1 + WINDOW, 'a')?;
+            for part in ['t', 'a', 'b'] {
+                add(&mut asm, 2, part)?;
+            }
+            assert_eq!(asm.next(live), Some(Next::Ready(2, ALL)));
+            assert_eq!(asm.released(), 2);
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn a_complete_forged_slot_ahead_cannot_overtake_real_ticks() -> Result<(), Refused> {
+        let mut asm = Assembler::new();
+        for part in ['t', 'a', 'b'] {
+            add(&mut asm, 1, part)?;
+        }
+        assert_eq!(asm.next(true), Some(Next::Ready(1, ALL)));
+        // Three forged complete slots far ahead: refused, so tick 2 (still
+        // incomplete) is not given up in live mode.
+        for part in ['t', 'a', 'b'] {
+            assert_eq!(add(&mut asm, 1_000_000_000_000, part), Err(Refused::Ahead));
+        }
+        add(&mut asm, 2, 't')?;
+        assert!(!asm.overtaken(2));
+        assert_eq!(asm.next(true), None);
+        Ok(())
     }
 }

@@ -279,11 +279,19 @@ pub struct Received<M> {
     pub message: M,
 }
 
+/// Messages a [`Subscription`] holds for its reader at most: past it,
+/// newer messages are dropped and counted (`queue full`), so that a peer
+/// flooding a key the node reads slowly, or not at all, cannot grow it
+/// without bound. Far above what a tick brings (one message per region).
+pub const SUBSCRIPTION_CAPACITY: usize = 256;
+
 /// A subscription delivering validated messages of type `M`; invalid ones
-/// are dropped and counted in its [`Rejections`] (with a warning).
+/// are dropped and counted in its [`Rejections`] (with a warning), and so
+/// are messages that find its queue full
+/// ([`SUBSCRIPTION_CAPACITY`]).
 #[derive(Debug)]
 pub struct Subscription<M> {
-    receiver: mpsc::UnboundedReceiver<Received<M>>,
+    receiver: mpsc::Receiver<Received<M>>,
     _subscriber: zenoh::pubsub::Subscriber<()>,
 }
 
@@ -294,19 +302,28 @@ impl<M: Message + Default + Validate + Send + 'static> Subscription<M> {
         key: &str,
         rejections: Rejections,
     ) -> Result<Self, BusError> {
-        let (sender, receiver) = mpsc::unbounded_channel();
+        let (sender, receiver) = mpsc::channel(SUBSCRIPTION_CAPACITY);
         let subscriber = session
             .declare_subscriber(key)
             .callback(move |sample| {
+                let key = sample.key_expr().as_str();
+                // Full before decoding: a flood costs no decoding either.
+                if sender.capacity() == 0 {
+                    queue_full(&rejections, key);
+                    return;
+                }
                 let bytes = sample.payload().to_bytes();
                 match amod_proto::decode::<M>(&bytes) {
                     Ok(message) => {
-                        let _ = sender.send(Received {
-                            key: sample.key_expr().as_str().to_owned(),
+                        let received = Received {
+                            key: key.to_owned(),
                             message,
-                        });
+                        };
+                        if let Err(mpsc::error::TrySendError::Full(_)) = sender.try_send(received) {
+                            queue_full(&rejections, key);
+                        }
                     }
-                    Err(error) => reject(&rejections, sample.key_expr().as_str(), &error),
+                    Err(error) => reject(&rejections, key, &error),
                 }
             })
             .await
@@ -326,6 +343,20 @@ impl<M: Message + Default + Validate + Send + 'static> Subscription<M> {
     pub fn try_recv(&mut self) -> Option<Received<M>> {
         self.receiver.try_recv().ok()
     }
+}
+
+/// Counts a message dropped because its subscription's queue is full; warns
+/// on the first of a key only (a flood would otherwise flood the log too).
+fn queue_full(rejections: &Rejections, key: &str) {
+    let reason = format!("{key}: queue full");
+    if !rejections.snapshot().contains_key(&reason) {
+        tracing::warn!(
+            key,
+            capacity = SUBSCRIPTION_CAPACITY,
+            "a subscription's queue is full: newer messages are dropped and counted"
+        );
+    }
+    rejections.count(reason);
 }
 
 fn reject(rejections: &Rejections, key: &str, error: &ValidationError) {

@@ -13,7 +13,7 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use amod_bus::{Assembler, Next, Rejections, Slot};
+use amod_bus::{Assembler, Next, Refused, Rejections, Slot};
 use amod_city::City;
 use amod_coverage_core::Coverage;
 use amod_proto::v1::{
@@ -22,6 +22,13 @@ use amod_proto::v1::{
 
 use crate::plan::PlanInForce;
 use crate::{NodeConfig, NodeError, NodeStats};
+
+/// How many upper steps past the one in progress a plan may be for (the
+/// planner publishes the plan of the next step).
+const PLAN_STEPS_AHEAD: u64 = 6;
+
+/// Plans held at most, waiting for their step.
+const PLANS_HELD: usize = 8;
 
 /// What the node has to publish.
 #[derive(Debug, Clone, PartialEq)]
@@ -166,7 +173,7 @@ impl RegionNode {
         self.live = !tick.lockstep;
         match self.incoming.slot(tick.seq) {
             Ok(slot) => slot.tick = Some(tick),
-            Err(_) => self.stats.stale += 1,
+            Err(refused) => self.refused("clock", refused),
         }
         self.drain()
     }
@@ -182,7 +189,7 @@ impl RegionNode {
         }
         match self.incoming.slot(snapshot.tick_seq) {
             Ok(slot) => slot.snapshot = Some(snapshot),
-            Err(_) => self.stats.stale += 1,
+            Err(refused) => self.refused("vehicles", refused),
         }
         self.drain()
     }
@@ -193,8 +200,8 @@ impl RegionNode {
         if self.retired {
             return Vec::new();
         }
-        if self.incoming.refuses(events.tick_seq).is_some() {
-            self.stats.stale += 1;
+        if let Some(refused) = self.incoming.refuses(events.tick_seq) {
+            self.refused("requests", refused);
             return Vec::new();
         }
         self.clean_events(&mut events);
@@ -221,6 +228,18 @@ impl RegionNode {
             self.stats.stale += 1;
             return Vec::new();
         }
+        // A plan is for the next step; one far ahead is forged or from
+        // another run, and however many come, few are held.
+        let ahead =
+            self.step_in_progress > 0 && plan.step - self.step_in_progress > PLAN_STEPS_AHEAD;
+        if ahead || self.plans.len() >= PLANS_HELD {
+            self.reject(if ahead {
+                "plan: too far ahead of the node's step"
+            } else {
+                "plan: too many plans held"
+            });
+            return Vec::new();
+        }
         self.plans.insert(plan.step, plan);
         self.drain()
     }
@@ -228,6 +247,16 @@ impl RegionNode {
     /// Counts one refused message.
     pub fn reject(&self, reason: impl Into<String>) {
         self.rejections.count(reason);
+    }
+
+    /// A part the assembler would not take: a stale one is normal (a late
+    /// message), counted apart; one too far ahead, or one too many before
+    /// the first tick, is refused and counted with its reason.
+    fn refused(&mut self, part: &str, refused: Refused) {
+        match refused {
+            Refused::Stale => self.stats.stale += 1,
+            other => self.reject(format!("{part}: {}", other.reason())),
+        }
     }
 
     /// Everything that can be done now: reports first (the upper layer

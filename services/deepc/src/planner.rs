@@ -11,6 +11,13 @@ use crate::data::{CollectedData, Step};
 use crate::solve::{deepc_plan, random_plan};
 use crate::{ForecastSource, PlanRecord, PlannerConfig, PlannerMode, PlannerOutput, Window};
 
+/// How many upper steps past the last released one a tick or forecast may
+/// be for: the fleet sends them for the next step.
+const STEPS_AHEAD: u64 = 12;
+
+/// Entries a per-step map holds at most (forecasts, warm-up flags).
+const STEPS_HELD: usize = 32;
+
 /// What the node has to do.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Action {
@@ -125,8 +132,22 @@ impl Planner {
         self.seed = tick.run_seed;
         self.live = !tick.lockstep;
         if tick.upper_due {
+            if self.too_far(tick.upper_step, self.warmup_at.len()) {
+                self.rejections
+                    .count("clock: upper step too far ahead, or too many held");
+                return;
+            }
             self.warmup_at.insert(tick.upper_step, tick.warmup);
         }
+    }
+
+    /// Whether a step's message must be refused so that what the planner
+    /// holds stays bounded whatever peers send: a step more than
+    /// [`STEPS_AHEAD`] past the last released one, or one more entry in a
+    /// map already holding [`STEPS_HELD`].
+    fn too_far(&self, step: u64, held: usize) -> bool {
+        let released = self.steps.released();
+        (released > 0 && step.saturating_sub(released) > STEPS_AHEAD) || held >= STEPS_HELD
     }
 
     /// Takes a region report without acting on it. The first report of a
@@ -138,8 +159,14 @@ impl Planner {
                 .count("region/*/report: unknown region or key mismatch");
             return;
         }
-        let Ok(slot) = self.steps.slot(report.step) else {
-            return;
+        let slot = match self.steps.slot(report.step) {
+            Ok(slot) => slot,
+            Err(amod_bus::Refused::Stale) => return,
+            Err(refused) => {
+                self.rejections
+                    .count(format!("region/*/report: {}", refused.reason()));
+                return;
+            }
         };
         tracing::debug!(step = report.step, region = report.region, "report");
         slot.regions = regions;
@@ -151,6 +178,11 @@ impl Planner {
     pub fn take_forecast(&mut self, forecast: DemandForecast) {
         if forecast.regions as usize != self.config.regions {
             self.rejections.count("forecast: another number of regions");
+            return;
+        }
+        if self.too_far(forecast.step, self.forecasts.len()) {
+            self.rejections
+                .count("forecast: step too far ahead, or too many held");
             return;
         }
         tracing::debug!(step = forecast.step, "forecast");

@@ -3,7 +3,7 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use amod_bus::{Assembler, Next, Rejections, Slot};
+use amod_bus::{Assembler, Next, Refused, Rejections, Slot};
 use amod_city::City;
 use amod_proto::v1::{self, RegionVehicles, RequestEvents, TargetBatch, Tick};
 
@@ -75,6 +75,16 @@ impl LpNode {
         self.rejections.count(reason);
     }
 
+    /// A part the assembler would not take: a stale one is normal (a late
+    /// message), counted apart; one too far ahead, or one too many before
+    /// the first tick, is refused and counted with its reason.
+    fn refused(&mut self, part: &str, refused: Refused) {
+        match refused {
+            Refused::Stale => self.stats.stale += 1,
+            other => self.reject(format!("{part}: {}", other.reason())),
+        }
+    }
+
     /// Requests waiting for a vehicle, as far as the node knows.
     pub fn pending(&self) -> usize {
         self.pending.len()
@@ -89,7 +99,7 @@ impl LpNode {
                 slot.regions = regions;
                 slot.tick = Some(tick);
             }
-            Err(_) => self.stats.stale += 1,
+            Err(refused) => self.refused("clock", refused),
         }
         self.drain()
     }
@@ -110,7 +120,7 @@ impl LpNode {
                 slot.regions = regions;
                 slot.snapshots.entry(snapshot.region).or_insert(snapshot);
             }
-            Err(_) => self.stats.stale += 1,
+            Err(refused) => self.refused("vehicles", refused),
         }
         self.drain()
     }
@@ -123,7 +133,7 @@ impl LpNode {
                 slot.regions = regions;
                 slot.events.get_or_insert(events);
             }
-            Err(_) => self.stats.stale += 1,
+            Err(refused) => self.refused("requests", refused),
         }
         self.drain()
     }

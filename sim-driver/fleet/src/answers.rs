@@ -96,6 +96,7 @@ pub(crate) async fn await_regions(
 pub(crate) fn take_live_regions(
     bus: &mut Bus,
     sim: &mut Simulator,
+    tick: &v1::Tick,
     expected: &[u32],
     applied: bool,
     last_applied: &mut BTreeMap<u32, u64>,
@@ -107,6 +108,16 @@ pub(crate) fn take_live_regions(
             continue;
         };
         let batch = received.message;
+        // The fleet issues the ticks: a batch for one it has not issued is
+        // forged or from another run, and taken it would make every real
+        // batch after it look stale. One tick of slack: nodes on their own
+        // clocks may tick a moment before the fleet does.
+        if batch.tick_seq > tick.seq.saturating_add(1) {
+            bus.rejections.count(format!(
+                "region/{region}/targets: for a tick not issued yet"
+            ));
+            continue;
+        }
         // Answers to ticks before control, or to warm-up ticks from nodes
         // the policy lacks, trail in and are ignored.
         if batch.tick_seq < bus.first_controlled
@@ -146,12 +157,16 @@ pub(crate) async fn lp_answer(
     stats: &mut FleetStats,
 ) -> Result<Option<Vec<Command>>, FleetError> {
     let mut latest: Option<Vec<Command>> = None;
+    // Without an LP node in the policy there is nothing to hear.
+    let Some(lp_targets) = bus.lp_targets.as_mut() else {
+        return Ok(None);
+    };
     match timeout {
         Some(answer_timeout) => {
             let deadline = tokio::time::Instant::now() + answer_timeout;
             while latest.is_none() {
                 let received = tokio::select! {
-                    received = bus.lp_targets.recv() => received,
+                    received = lp_targets.recv() => received,
                     _ = tokio::time::sleep_until(deadline) => None,
                     _ = shutdown.wait() => return Err(FleetError::Interrupted { sim_time_s: sim.time_s() }),
                 };
@@ -174,7 +189,7 @@ pub(crate) async fn lp_answer(
             }
         }
         None => {
-            while let Some(received) = bus.lp_targets.try_recv() {
+            while let Some(received) = lp_targets.try_recv() {
                 if received.message.tick_seq < bus.first_window {
                     continue;
                 }

@@ -16,7 +16,9 @@ pub(crate) struct Bus {
     requests: Publisher,
     regions: Vec<Publisher>,
     pub targets: Subscription<TargetBatch>,
-    pub lp_targets: Subscription<TargetBatch>,
+    /// Declared only when the policy has an LP node: a subscription nobody
+    /// reads would only hold what peers send to it.
+    pub lp_targets: Option<Subscription<TargetBatch>>,
     pub rejections: Rejections,
     /// Live mode: the first tick under control; answers to earlier ticks
     /// trail in and are ignored without counting (their number depends on
@@ -27,12 +29,14 @@ pub(crate) struct Bus {
 }
 
 impl Bus {
-    /// Declares everything for a city of `regions` regions.
+    /// Declares everything for a city of `regions` regions (the LP node's
+    /// targets only with `expect_lp`).
     pub async fn new(
         session: &Session,
         keys: Keys,
         regions: usize,
         forecast_mode: Forecast,
+        expect_lp: bool,
     ) -> Result<Self, BusError> {
         let rejections = Rejections::default();
         let mut region_publishers = Vec::with_capacity(regions);
@@ -47,7 +51,11 @@ impl Bus {
             regions: region_publishers,
             targets: Subscription::new(session, &keys.all_region_targets(), rejections.clone())
                 .await?,
-            lp_targets: Subscription::new(session, &keys.lp_targets(), rejections.clone()).await?,
+            lp_targets: if expect_lp {
+                Some(Subscription::new(session, &keys.lp_targets(), rejections.clone()).await?)
+            } else {
+                None
+            },
             rejections,
             keys,
             first_controlled: u64::MAX,

@@ -65,7 +65,14 @@ pub async fn run(
     {
         return Err(FleetError::BadExpectation(config.expected_regions.clone()));
     }
-    let bus = Bus::new(session, keys.clone(), regions, config.forecast).await?;
+    let bus = Bus::new(
+        session,
+        keys.clone(),
+        regions,
+        config.forecast,
+        config.expect_lp,
+    )
+    .await?;
     let _token = amod_bus::declare_alive(session, keys.alive(Role::Fleet, "sim")).await?;
     startup::wait_for_nodes(session, &keys, config, regions, &mut shutdown).await?;
     let city = sim.city().clone();
@@ -217,6 +224,7 @@ impl FleetLoop<'_> {
             ClockMode::Live { .. } => answers::take_live_regions(
                 &mut self.bus,
                 self.sim,
+                tick,
                 expected,
                 applied,
                 &mut self.last_applied,
