@@ -57,6 +57,7 @@ pub async fn collect(
         startup_timeout: Duration::from_secs(30),
         forecast: Default::default(),
         warmup: Warmup::Idle,
+        strict: true,
     };
     let session = ZenohArgs::default().open().await?;
     let (trigger, nodes_stop) = Shutdown::new();

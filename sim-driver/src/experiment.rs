@@ -255,6 +255,7 @@ pub fn job_settings(policy: Policy, seed: u64, vehicles: usize, tag: &str) -> Ru
         startup_timeout: Duration::from_secs(60),
         forecast: Forecast::Oracle,
         warmup: Warmup::Collection,
+        strict: true,
     }
 }
 

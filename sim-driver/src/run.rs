@@ -163,6 +163,24 @@ pub struct RunSettings {
     pub forecast: crate::fleet::Forecast,
     /// What controls the fleet during the warm-up.
     pub warmup: Warmup,
+    /// Lockstep: a region node that does not answer stops the run (true:
+    /// experiments), or its region goes uncontrolled and the run goes on,
+    /// recorded in the report's `degraded` (false).
+    pub strict: bool,
+}
+
+/// A node that did not answer in lockstep, over a span of ticks (its role
+/// carried out degraded: a region uncontrolled).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DegradedSpan {
+    /// The role, e.g. `region/3`.
+    pub role: String,
+    /// The first tick not answered.
+    pub from_tick: u64,
+    /// The last tick not answered (`null`: until the end of the run).
+    pub to_tick: Option<u64>,
+    /// Ticks not answered in the span.
+    pub ticks: u64,
 }
 
 /// What a run prints with `--json`. Timing keys are `wall_s` and those
@@ -209,6 +227,9 @@ pub struct RunReport {
     pub stale_targets: u64,
     /// Commands applied.
     pub targets_applied: u64,
+    /// Lockstep without `strict`: the nodes that did not answer, span by
+    /// span (empty when every node answered every tick).
+    pub degraded: Vec<DegradedSpan>,
     /// Ticks published.
     pub ticks: u64,
     /// Warm-up, simulated seconds.
@@ -274,6 +295,7 @@ pub fn prepare(city: &Arc<City>, settings: &RunSettings) -> (Simulator, FleetCon
         startup_timeout: settings.startup_timeout,
         expect_planner: settings.policy.has_planner(),
         forecast: settings.forecast,
+        strict: settings.strict,
     };
     (sim, config, offered_load)
 }
@@ -319,6 +341,16 @@ pub fn report(
         stale_messages: stats.stale_messages,
         stale_targets: stats.stale_targets,
         targets_applied: stats.targets_applied,
+        degraded: stats
+            .degraded
+            .iter()
+            .map(|d| DegradedSpan {
+                role: d.role.clone(),
+                from_tick: d.from_tick,
+                to_tick: d.to_tick,
+                ticks: d.ticks,
+            })
+            .collect(),
         ticks: stats.ticks,
         warmup_s: city.scenario.time.warmup_s,
         window_s: city.scenario.time.window_s,

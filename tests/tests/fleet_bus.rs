@@ -45,6 +45,7 @@ fn settings(fleet: &str, timeout: Duration) -> RunSettings {
         startup_timeout: Duration::from_secs(10),
         forecast: Default::default(),
         warmup: Warmup::Idle,
+        strict: true,
     }
 }
 
@@ -261,4 +262,79 @@ async fn a_batch_for_a_tick_not_issued_is_refused_and_blocks_nothing() {
         stats.ticks
     );
     assert!(stats.targets_applied > 0);
+}
+
+/// Lockstep without `strict`: region 0's node never answers for the first
+/// 5 simulated minutes, then is replaced by one that does. The run goes on
+/// with region 0 uncontrolled, records the span, and takes it back.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_silent_region_node_degrades_the_run_and_rejoins() {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let city = short_city();
+    let fleet_name = format!("test-degraded-{}", std::process::id());
+    let (fleet_session, node_session) = linked_sessions().await;
+    let (trigger, shutdown) = Shutdown::new();
+    let (silent_trigger, silent_shutdown) = Shutdown::new();
+    let regions: Vec<u32> = (0..city.partition.count() as u32).collect();
+    let others = tokio::spawn(stand_in::run(
+        node_session.clone(),
+        fleet_name.clone(),
+        regions[1..].to_vec(),
+        Behaviour::Gather,
+        shutdown.clone(),
+    ));
+    let silent = tokio::spawn(stand_in::run(
+        node_session.clone(),
+        fleet_name.clone(),
+        vec![0],
+        Behaviour::Silent,
+        silent_shutdown,
+    ));
+    let five_minutes = Arc::new(AtomicBool::new(false));
+    let restart = {
+        let (session, name, passed) = (
+            node_session.clone(),
+            fleet_name.clone(),
+            five_minutes.clone(),
+        );
+        let shutdown = shutdown.clone();
+        tokio::spawn(async move {
+            while !passed.load(Ordering::Relaxed) {
+                tokio::time::sleep(Duration::from_millis(5)).await;
+            }
+            silent_trigger.trigger();
+            let _ = silent.await;
+            stand_in::run(session, name, vec![0], Behaviour::Gather, shutdown).await
+        })
+    };
+    let mut run_settings = settings(&fleet_name, Duration::from_millis(300));
+    run_settings.strict = false;
+    let (mut sim, mut config, _) = runs::prepare(&city, &run_settings);
+    config.expected_regions = regions;
+    config.control_from_s = 0.0;
+    let mut progress = |t: f64, _: f64| {
+        if t >= 300.0 {
+            five_minutes.store(true, Ordering::Relaxed);
+        }
+    };
+    let result = fleet::run(&fleet_session, &mut sim, &config, shutdown, &mut progress).await;
+    trigger.trigger();
+    let _ = others.await;
+    let _ = restart.await;
+    let _ = node_session.close().await;
+    let _ = fleet_session.close().await;
+    let stats = result.unwrap_or_else(|e| panic!("the run must go on: {e}"));
+    assert_eq!(stats.degraded.len(), 1, "{:?}", stats.degraded);
+    let span = &stats.degraded[0];
+    assert_eq!(span.role, "region/0");
+    assert_eq!(span.from_tick, 1);
+    let back = span
+        .to_tick
+        .unwrap_or_else(|| panic!("region 0 never answered again: {span:?}"));
+    // 5 simulated minutes are 10 ticks; the new node answers once it has
+    // subscribed, well before the run's 80 ticks end.
+    assert!((10..stats.ticks).contains(&back), "{span:?}");
+    assert_eq!(span.ticks, back - span.from_tick + 1);
+    assert!(stats.targets_applied > 0);
+    assert!(sim.metrics().coverage_m > 0.0);
 }

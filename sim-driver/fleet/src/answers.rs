@@ -11,7 +11,7 @@ use amod_sim_core::Simulator;
 
 use crate::bus::Bus;
 use crate::wire::{self, Command};
-use crate::{FleetError, FleetStats};
+use crate::{Degraded, FleetError, FleetStats};
 
 /// Applies the commands of `region`'s node; a command for a vehicle that is
 /// no longer empty, or no longer in that region (live mode), is skipped.
@@ -40,31 +40,71 @@ pub(crate) async fn await_regions(
     sim: &Simulator,
     expected: &[u32],
     tick: &v1::Tick,
-    timeout: Duration,
+    wait: Wait,
     shutdown: &mut Shutdown,
     stats: &mut FleetStats,
 ) -> Result<BTreeMap<u32, Vec<Command>>, FleetError> {
+    let Wait { timeout, strict } = wait;
     let mut answers: BTreeMap<u32, Vec<Command>> = BTreeMap::new();
-    let deadline = tokio::time::Instant::now() + timeout;
+    // Regions whose node stopped answering are not waited for, only heard
+    // during a short grace once the others are in.
+    let down: Vec<u32> = stats
+        .degraded
+        .iter()
+        .filter(|d| d.to_tick.is_none())
+        .filter_map(|d| region_of_role(&d.role))
+        .collect();
+    let awaited = |answers: &BTreeMap<u32, Vec<Command>>| {
+        expected
+            .iter()
+            .all(|r| answers.contains_key(r) || down.contains(r))
+    };
+    let mut deadline = tokio::time::Instant::now() + timeout;
+    let mut in_grace = false;
     while answers.len() < expected.len() {
+        if !in_grace && awaited(&answers) {
+            in_grace = true;
+            deadline = deadline.min(tokio::time::Instant::now() + timeout.min(DOWN_GRACE));
+        }
         let received = tokio::select! {
             received = bus.targets.recv() => received,
             _ = tokio::time::sleep_until(deadline) => None,
             _ = shutdown.wait() => return Err(FleetError::Interrupted { sim_time_s: sim.time_s() }),
         };
         let Some(received) = received else {
-            let region = expected
+            if in_grace {
+                break;
+            }
+            let silent: Vec<u32> = expected
                 .iter()
                 .copied()
-                .find(|r| !answers.contains_key(r))
-                .unwrap_or_default();
-            return Err(FleetError::Silent {
-                region,
-                tick: tick.seq,
-                sim_time_s: sim.time_s(),
-                timeout,
-                key: bus.keys.region_targets(region),
-            });
+                .filter(|r| !answers.contains_key(r) && !down.contains(r))
+                .collect();
+            let region = silent.first().copied().unwrap_or_default();
+            if strict {
+                return Err(FleetError::Silent {
+                    region,
+                    tick: tick.seq,
+                    sim_time_s: sim.time_s(),
+                    timeout,
+                    key: bus.keys.region_targets(region),
+                });
+            }
+            for &r in &silent {
+                tracing::warn!(
+                    region = r,
+                    tick = tick.seq,
+                    ?timeout,
+                    "region node {r} did not answer: its region goes uncontrolled until it answers again"
+                );
+                stats.degraded.push(Degraded {
+                    role: format!("region/{r}"),
+                    from_tick: tick.seq,
+                    to_tick: None,
+                    ticks: 0,
+                });
+            }
+            break;
         };
         let Some(region) = bus.keys.region_of(&received.key) else {
             bus.rejections.count("targets on an unexpected key");
@@ -87,7 +127,42 @@ pub(crate) async fn await_regions(
                 .count(format!("region/{region}/targets: {reason}")),
         }
     }
+    // Close the spans of nodes that answered again; count the others' tick.
+    for span in stats.degraded.iter_mut().filter(|d| d.to_tick.is_none()) {
+        let Some(region) = region_of_role(&span.role) else {
+            continue;
+        };
+        if answers.contains_key(&region) {
+            span.to_tick = Some(tick.seq.saturating_sub(1));
+            tracing::info!(
+                region,
+                tick = tick.seq,
+                "region node {region} answers again"
+            );
+        } else if expected.contains(&region) {
+            span.ticks += 1;
+        }
+    }
     Ok(answers)
+}
+
+/// How the fleet waits for the region nodes in lockstep.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Wait {
+    /// Longest wait for a tick's answers.
+    pub timeout: Duration,
+    /// A silent node stops the run (else its region is degraded).
+    pub strict: bool,
+}
+
+/// How long the fleet still listens, once every live node has answered, for
+/// a node that stopped answering (a restarted node answers as fast as the
+/// others, so it is heard again at once).
+const DOWN_GRACE: Duration = Duration::from_millis(20);
+
+/// The region of a degraded role `region/<r>`.
+fn region_of_role(role: &str) -> Option<u32> {
+    role.strip_prefix("region/")?.parse().ok()
 }
 
 /// Live mode: applies every region batch that came since the last tick,

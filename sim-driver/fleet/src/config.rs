@@ -79,6 +79,26 @@ pub struct FleetConfig {
     pub expect_planner: bool,
     /// The forecast the fleet publishes at every upper step.
     pub forecast: Forecast,
+    /// Lockstep: a region node that does not answer a tick within the
+    /// timeout stops the run with an error naming it (experiments want
+    /// that). Without, the fleet goes on with that region uncontrolled,
+    /// records it in [`FleetStats::degraded`], no longer waits for it, and
+    /// takes it back as soon as it answers a tick again.
+    pub strict: bool,
+}
+
+/// A span of ticks during which a node did not answer and its role was
+/// carried out degraded (a region uncontrolled).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Degraded {
+    /// The role, e.g. `region/3`.
+    pub role: String,
+    /// The first tick it did not answer.
+    pub from_tick: u64,
+    /// The last tick it did not answer (`None`: until the end of the run).
+    pub to_tick: Option<u64>,
+    /// Ticks it did not answer in the span.
+    pub ticks: u64,
 }
 
 /// The demand forecast the fleet publishes (as the oracle forecaster).
@@ -210,6 +230,8 @@ pub struct FleetStats {
     /// The wire number of the run's upper step 0 (0 with a published clock;
     /// without, steps are numbered from the Unix epoch).
     pub upper_step_offset: u64,
+    /// Nodes that did not answer in lockstep (not strict), span by span.
+    pub degraded: Vec<Degraded>,
 }
 
 /// A progress callback: simulated time and the end.

@@ -38,7 +38,7 @@ pub mod forecast;
 mod startup;
 pub mod wire;
 
-pub use config::{ClockMode, FleetConfig, FleetError, FleetStats, Forecast, Progress};
+pub use config::{ClockMode, Degraded, FleetConfig, FleetError, FleetStats, Forecast, Progress};
 pub use forecast::{noisy_forecast, oracle_forecast};
 pub use wire::snapshots;
 
@@ -208,7 +208,10 @@ impl FleetLoop<'_> {
                     self.sim,
                     expected,
                     tick,
-                    answer_timeout,
+                    answers::Wait {
+                        timeout: answer_timeout,
+                        strict: self.config.strict,
+                    },
                     shutdown,
                     &mut self.stats,
                 )

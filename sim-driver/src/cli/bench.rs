@@ -89,6 +89,7 @@ async fn measure(city: Arc<City>, case: &Case, seed: u64) -> anyhow::Result<Figu
         startup_timeout: Duration::from_secs(10),
         forecast: Default::default(),
         warmup: Warmup::Idle,
+        strict: true,
     };
     let (mut sim, mut config, _) = runs::prepare(&city, &settings);
     let window_start = sim.params().window.0;

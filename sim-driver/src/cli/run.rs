@@ -77,6 +77,12 @@ pub struct RunArgs {
     /// ratios and coverage), identical for every policy; or `idle`, nothing.
     #[arg(long, value_enum, default_value = "collection")]
     warmup: Warmup,
+    /// Lockstep: stop the run when a region node does not answer a tick
+    /// within --answer-timeout. Without it, that region goes uncontrolled,
+    /// the run goes on without waiting for it, takes it back when it answers
+    /// again, and the report's `degraded` says which region and which ticks.
+    #[arg(long)]
+    strict: bool,
     /// Zenoh session. Without --connect/--listen/--config every node runs
     /// inside this process on one isolated session; with them, the policy's
     /// nodes are external processes reached through the given endpoints.
@@ -160,6 +166,7 @@ pub async fn run(args: &RunArgs) -> anyhow::Result<()> {
             _ => sim_driver::fleet::Forecast::Oracle,
         },
         warmup: args.warmup,
+        strict: args.strict,
     };
     let (trigger, shutdown) = Shutdown::new();
     amod_bus::trigger_on_signals(trigger);

@@ -48,6 +48,7 @@ pub fn settings(policy: Policy, fleet: &str) -> RunSettings {
         startup_timeout: Duration::from_secs(60),
         forecast: Default::default(),
         warmup: Default::default(),
+        strict: true,
     }
 }
 
