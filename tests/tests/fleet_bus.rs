@@ -338,3 +338,58 @@ async fn a_silent_region_node_degrades_the_run_and_rejoins() {
     assert!(stats.targets_applied > 0);
     assert!(sim.metrics().coverage_m > 0.0);
 }
+
+/// Live mode: a region node that never answers shows in `degraded` too
+/// (it used to show only as fewer targets).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_silent_region_node_in_live_mode_is_reported_degraded() {
+    let city = short_city();
+    let fleet_name = format!("test-live-degraded-{}", std::process::id());
+    let (fleet_session, node_session) = linked_sessions().await;
+    let (trigger, shutdown) = Shutdown::new();
+    let regions: Vec<u32> = (0..city.partition.count() as u32).collect();
+    let mut nodes = Vec::new();
+    for (serves, behaviour) in [
+        (regions[1..].to_vec(), Behaviour::Gather),
+        (vec![0], Behaviour::Silent),
+    ] {
+        nodes.push(tokio::spawn(stand_in::run(
+            node_session.clone(),
+            fleet_name.clone(),
+            serves,
+            behaviour,
+            shutdown.clone(),
+        )));
+    }
+    let mut run_settings = settings(&fleet_name, Duration::from_secs(10));
+    run_settings.mode = ClockMode::Live {
+        speed: 600.0,
+        publish_clock: true,
+    };
+    let (mut sim, mut config, _) = runs::prepare(&city, &run_settings);
+    config.expected_regions = regions;
+    config.control_from_s = 0.0;
+    let result = fleet::run(&fleet_session, &mut sim, &config, shutdown, &mut |_, _| {}).await;
+    trigger.trigger();
+    for node in nodes {
+        let _ = node.await;
+    }
+    let _ = node_session.close().await;
+    let _ = fleet_session.close().await;
+    let stats = result.unwrap_or_else(|e| panic!("{e}"));
+    let spans: Vec<_> = stats
+        .degraded
+        .iter()
+        .filter(|d| d.role == "region/0")
+        .collect();
+    assert_eq!(spans.len(), 1, "{:?}", stats.degraded);
+    assert_eq!(spans[0].from_tick, 1);
+    assert_eq!(spans[0].to_tick, None);
+    assert_eq!(spans[0].ticks, stats.ticks);
+    assert!(
+        stats.degraded.iter().all(|d| d.role == "region/0"),
+        "the answering regions are not degraded: {:?}",
+        stats.degraded
+    );
+    assert!(stats.targets_applied > 0);
+}

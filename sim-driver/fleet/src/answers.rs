@@ -155,6 +155,55 @@ pub(crate) struct Wait {
     pub strict: bool,
 }
 
+/// Live mode: ticks a region node may go without a batch before its
+/// region counts as degraded (answers normally trail by a tick or two).
+const LIVE_SILENCE_TICKS: u64 = 10;
+
+/// Live mode: opens a degraded span for each expected region not heard for
+/// more than [`LIVE_SILENCE_TICKS`] ticks of control, closes it when the
+/// region is heard again, and counts the ticks of the open ones.
+fn track_live_silence(
+    stats: &mut FleetStats,
+    expected: &[u32],
+    tick: u64,
+    first_controlled: u64,
+    last_applied: &BTreeMap<u32, u64>,
+) {
+    for &region in expected {
+        let role = format!("region/{region}");
+        let heard = last_applied
+            .get(&region)
+            .copied()
+            .unwrap_or(first_controlled.saturating_sub(1));
+        let open = stats
+            .degraded
+            .iter_mut()
+            .find(|d| d.role == role && d.to_tick.is_none());
+        match open {
+            Some(span) if heard >= span.from_tick => {
+                span.to_tick = Some(heard.saturating_sub(1));
+                span.ticks = heard - span.from_tick;
+                tracing::info!(region, tick, "region node {region} is heard again");
+            }
+            Some(span) => span.ticks = tick - span.from_tick + 1,
+            None if tick.saturating_sub(heard) > LIVE_SILENCE_TICKS => {
+                tracing::warn!(
+                    region,
+                    tick,
+                    "region node {region} sent nothing for {LIVE_SILENCE_TICKS} ticks: its region is uncontrolled"
+                );
+                stats.degraded.push(Degraded {
+                    role,
+                    from_tick: heard + 1,
+                    to_tick: None,
+                    ticks: tick - heard,
+                });
+            }
+            None => {}
+        }
+    }
+}
+
 /// How long the fleet still listens, once every live node has answered, for
 /// a node that stopped answering (a restarted node answers as fast as the
 /// others, so it is heard again at once).
@@ -218,6 +267,15 @@ pub(crate) fn take_live_regions(
                 .rejections
                 .count(format!("region/{region}/targets: {reason}")),
         }
+    }
+    if applied && tick.seq >= bus.first_controlled {
+        track_live_silence(
+            stats,
+            expected,
+            tick.seq,
+            bus.first_controlled,
+            last_applied,
+        );
     }
 }
 
