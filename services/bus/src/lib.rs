@@ -252,10 +252,19 @@ pub struct Rejections {
 }
 
 impl Rejections {
-    /// Counts one refused message.
+    /// Counts one refused message; the first of each reason is logged at
+    /// WARN (later ones only counted, so that a flood cannot flood the log).
     pub fn count(&self, reason: impl Into<String>) {
-        if let Ok(mut counts) = self.counts.lock() {
-            *counts.entry(reason.into()).or_default() += 1;
+        let reason = reason.into();
+        let Ok(mut counts) = self.counts.lock() else {
+            return;
+        };
+        match counts.get_mut(&reason) {
+            Some(count) => *count += 1,
+            None => {
+                tracing::warn!(%reason, "refused a message (further ones of this reason only counted)");
+                counts.insert(reason, 1);
+            }
         }
     }
 
@@ -345,22 +354,15 @@ impl<M: Message + Default + Validate + Send + 'static> Subscription<M> {
     }
 }
 
-/// Counts a message dropped because its subscription's queue is full; warns
-/// on the first of a key only (a flood would otherwise flood the log too).
+/// Counts a message dropped because its subscription's queue is full.
 fn queue_full(rejections: &Rejections, key: &str) {
-    let reason = format!("{key}: queue full");
-    if !rejections.snapshot().contains_key(&reason) {
-        tracing::warn!(
-            key,
-            capacity = SUBSCRIPTION_CAPACITY,
-            "a subscription's queue is full: newer messages are dropped and counted"
-        );
-    }
-    rejections.count(reason);
+    rejections.count(format!(
+        "{key}: queue full ({SUBSCRIPTION_CAPACITY} messages waiting)"
+    ));
 }
 
 fn reject(rejections: &Rejections, key: &str, error: &ValidationError) {
-    tracing::warn!(key, %error, "dropped an invalid message");
+    tracing::debug!(key, %error, "dropped an invalid message");
     rejections.count(format!("{}: {}", key, short_reason(error)));
 }
 

@@ -9,7 +9,14 @@ fn main() -> std::process::ExitCode {
         |setup| args.config(setup),
         |config, node| async move {
             let output = amod_deepc::run(node.session, config, node.shutdown).await?;
-            tracing::info!(plans = output.plans, "stopped");
+            // Like the other nodes: what it did and what it refused.
+            tracing::info!(
+                plans = output.plans,
+                steps_lost = output.steps_lost,
+                fallbacks = output.fallbacks,
+                rejected = ?output.rejected,
+                "stopped"
+            );
             Ok(())
         },
     )

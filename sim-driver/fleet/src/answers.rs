@@ -111,20 +111,21 @@ pub(crate) async fn await_regions(
             continue;
         };
         let batch = received.message;
-        if batch.tick_seq != tick.seq
-            || !expected.contains(&region)
-            || answers.contains_key(&region)
-        {
+        if batch.tick_seq != tick.seq || !expected.contains(&region) {
             stats.stale_messages += 1;
             continue;
         }
+        // Checked against the city even when the region has answered
+        // already: a second batch that is invalid is refused and counted,
+        // a valid one is a repeat.
         match wire::commands(sim, Some(region), &batch) {
-            Ok(commands) => {
-                answers.insert(region, commands);
-            }
             Err(reason) => bus
                 .rejections
                 .count(format!("region/{region}/targets: {reason}")),
+            Ok(_) if answers.contains_key(&region) => stats.stale_messages += 1,
+            Ok(commands) => {
+                answers.insert(region, commands);
+            }
         }
     }
     // Close the spans of nodes that answered again; count the others' tick.
