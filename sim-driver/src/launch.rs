@@ -17,11 +17,15 @@ use amod_city::City;
 use amod_coverage::{NodeConfig, NodeError, NodeStats};
 use amod_deepc::{DeepcSettings, PlannerConfig, PlannerError, PlannerMode, PlannerOutput};
 use amod_lp::{LpConfig, LpError, LpStats};
+use std::collections::BTreeMap;
 use tokio::task::JoinHandle;
 
 use crate::fleet::FleetError;
 use crate::run::{self as runs, PlannerRole, Policy, RunReport, RunSettings, Warmup};
 use amod_sim_core::Simulator;
+
+/// Refused messages by node role, then by reason.
+pub type RejectionsByRole = BTreeMap<String, BTreeMap<String, u64>>;
 
 /// The embedded nodes of a run.
 #[derive(Debug, Default)]
@@ -56,19 +60,41 @@ impl Embedded {
     /// first error, if any.
     /// The upper-layer node's record is returned when there is one.
     pub async fn join(self) -> Result<Option<PlannerOutput>, EmbeddedError> {
+        Ok(self.join_with_rejections().await?.0)
+    }
+
+    /// [`join`](Self::join), with every node's refusals by role
+    /// (`region/<r>`, `region/<r> (warm-up)`, `deepc`, `deepc (warm-up)`,
+    /// `lp`; roles that refused nothing are left out).
+    pub async fn join_with_rejections(
+        self,
+    ) -> Result<(Option<PlannerOutput>, RejectionsByRole), EmbeddedError> {
+        let mut by_role = RejectionsByRole::new();
+        let mut add = |role: String, rejected: BTreeMap<String, u64>| {
+            if !rejected.is_empty() {
+                by_role.insert(role, rejected);
+            }
+        };
         for handle in self.region_nodes {
-            handle.await??;
+            let stats = handle.await??;
+            let suffix = if stats.warmup_only { " (warm-up)" } else { "" };
+            add(format!("region/{}{suffix}", stats.region), stats.rejected);
         }
         if let Some(handle) = self.warmup_planner {
-            handle.await??;
+            add("deepc (warm-up)".into(), handle.await??.rejected);
         }
         if let Some(handle) = self.lp {
-            handle.await??;
+            add("lp".into(), handle.await??.rejected);
         }
-        match self.planner {
-            Some(handle) => Ok(Some(handle.await??)),
-            None => Ok(None),
-        }
+        let planner = match self.planner {
+            Some(handle) => {
+                let output = handle.await??;
+                add("deepc".into(), output.rejected.clone());
+                Some(output)
+            }
+            None => None,
+        };
+        Ok((planner, by_role))
     }
 }
 
@@ -305,9 +331,11 @@ pub async fn run_with_nodes(
     );
     let result = runs::run(session, city.clone(), settings, shutdown, progress).await;
     trigger.trigger();
-    let planner = embedded.join().await;
+    let joined = embedded.join_with_rejections().await;
     let (mut report, sim) = result?;
-    if let Some(planner) = planner? {
+    let (planner, rejections) = joined?;
+    report.rejections.extend(rejections);
+    if let Some(planner) = planner {
         report.sum_u = Some(runs::sum_u(city, &planner.log, report.upper_step_offset));
         report.plan_latency_ms =
             runs::plan_latency(city, &planner.plan_latency_us, report.upper_step_offset);

@@ -230,6 +230,11 @@ pub struct RunReport {
     /// Lockstep without `strict`: the nodes that did not answer, span by
     /// span (empty when every node answered every tick).
     pub degraded: Vec<DegradedSpan>,
+    /// Refused messages by role (`fleet`, and the nodes embedded in this
+    /// process: `region/<r>`, `deepc`, `lp`, warm-up stand-ins), then by
+    /// reason; roles that refused nothing are left out. Nodes in other
+    /// processes log theirs at exit.
+    pub rejections: std::collections::BTreeMap<String, std::collections::BTreeMap<String, u64>>,
     /// Ticks published.
     pub ticks: u64,
     /// Warm-up, simulated seconds.
@@ -341,6 +346,11 @@ pub fn report(
         stale_messages: stats.stale_messages,
         stale_targets: stats.stale_targets,
         targets_applied: stats.targets_applied,
+        rejections: if stats.rejected.is_empty() {
+            Default::default()
+        } else {
+            [("fleet".to_owned(), stats.rejected.clone())].into()
+        },
         degraded: stats
             .degraded
             .iter()

@@ -100,6 +100,10 @@ pub enum NodeError {
 /// Counters of a node's life.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct NodeStats {
+    /// The region served.
+    pub region: u32,
+    /// Whether the node was a warm-up-only stand-in.
+    pub warmup_only: bool,
     /// Ticks answered.
     pub ticks: u64,
     /// Reports published.

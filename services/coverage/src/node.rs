@@ -145,6 +145,8 @@ impl RegionNode {
     /// The counters so far (refusals included).
     pub fn stats(&self) -> NodeStats {
         NodeStats {
+            region: self.config.region,
+            warmup_only: self.config.warmup_only,
             rejected: self.rejections.snapshot(),
             ..self.stats.clone()
         }
