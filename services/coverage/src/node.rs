@@ -364,15 +364,17 @@ impl RegionNode {
     }
 
     /// The oldest counted tick whose targets can be computed: at an upper
-    /// step with a plan expected, once the plan for the next step is in; in
-    /// live mode also once a later tick is counted (the plan is late or
-    /// lost: the node acts with what it has).
+    /// step with a plan expected, once the plan for the next step is in, or
+    /// once a later tick is counted: the plan is late or lost and the node
+    /// acts without it (no plan: nobody transfers). In lockstep a later tick
+    /// comes only when the fleet stopped waiting for this one (the planner
+    /// is silent), so the region is not held up by it for good.
     fn ready(&self) -> Option<u64> {
         let (&seq, (tick, _)) = self.counted.iter().next()?;
         let waits_for_plan = tick.upper_due
             && self.config.plans(tick)
             && !self.plans.contains_key(&tick.upper_step.saturating_add(1));
-        if waits_for_plan && (tick.lockstep || self.incoming.released() == seq) {
+        if waits_for_plan && self.incoming.released() == seq {
             return None;
         }
         Some(seq)

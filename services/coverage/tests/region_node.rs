@@ -267,6 +267,30 @@ fn in_live_mode_a_lost_plan_is_given_up_and_a_late_one_takes_force() {
 }
 
 #[test]
+fn in_lockstep_a_tick_after_a_missing_plan_releases_the_region() {
+    let city = city();
+    let mut node = node(&city, true);
+    feed(&mut node, &city, tick(1, 0, true));
+    let out = feed(&mut node, &city, tick(2, 1, true));
+    assert!(batches(&out).is_empty(), "lockstep waits for the plan");
+    // The planner is silent; the fleet gave up on tick 2 and sent tick 3:
+    // both are answered, without transfers, and the node is not stuck.
+    let out = feed(&mut node, &city, tick(3, 0, true));
+    let seqs: Vec<u64> = batches(&out).iter().map(|b| b.tick_seq).collect();
+    assert_eq!(seqs, [2, 3]);
+    assert_eq!(node.stats().plans_missed, 1);
+    assert!(
+        batches(&out)
+            .iter()
+            .flat_map(|b| &b.targets)
+            .all(|t| t.reason != TargetReason::Relocate as i32),
+        "no plan, no transfer"
+    );
+    let out = feed(&mut node, &city, tick(4, 0, true));
+    assert_eq!(batches(&out).len(), 1);
+}
+
+#[test]
 fn in_live_mode_a_lost_tick_message_spoils_its_step_report() {
     let city = city();
     let mut node = node(&city, false);
