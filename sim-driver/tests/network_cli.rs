@@ -49,6 +49,16 @@ fn assert_user_error(output: &Output, expected: &str) {
     );
 }
 
+/// The JSON a successful command printed on stdout.
+fn json_of(output: &Output) -> serde_json::Value {
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    serde_json::from_slice(&output.stdout).unwrap_or_else(|e| panic!("stdout is not JSON: {e}"))
+}
+
 fn number(json: &serde_json::Value, key: &str) -> f64 {
     json[key]
         .as_f64()
@@ -66,14 +76,12 @@ fn vector(json: &serde_json::Value, key: &str) -> Vec<f64> {
 
 #[test]
 fn builtin_city_has_the_paper_size_shares_and_load() {
-    let output = amod_sim(&["network", "--scenario", &scenario("builtin.toml"), "--json"]);
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let json: serde_json::Value = serde_json::from_slice(&output.stdout)
-        .unwrap_or_else(|e| panic!("stdout is not JSON: {e}"));
+    let json = json_of(&amod_sim(&[
+        "network",
+        "--scenario",
+        &scenario("builtin.toml"),
+        "--json",
+    ]));
     let nodes = number(&json, "nodes");
     assert!((1700.0..=2100.0).contains(&nodes), "{nodes} nodes");
     let paper_o = [0.06, 0.35, 0.22, 0.29, 0.08];
@@ -174,14 +182,7 @@ fn set_overrides_a_scenario_key_and_is_checked_like_the_file() {
         "--set",
         "regions.phi_d=[0.25, 0.25, 0.25, 0.25]",
     ];
-    let output = amod_sim(&four);
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let json: serde_json::Value = serde_json::from_slice(&output.stdout)
-        .unwrap_or_else(|e| panic!("stdout is not JSON: {e}"));
+    let json = json_of(&amod_sim(&four));
     assert_eq!(json["regions"].as_array().map(|r| r.len()), Some(4));
     assert_eq!(vector(&json, "phi_o").len(), 4);
     let builtin = scenario("builtin.toml");
@@ -204,37 +205,25 @@ fn a_bad_out_path_or_endpoint_is_refused_before_the_run() {
     let builtin = scenario("builtin.toml");
     let file = scratch("bad-out").join("a-file");
     write(&file, "");
-    let inside_a_file = file.join("series");
-    let output = amod_sim(&[
-        "run",
-        "--scenario",
-        &builtin,
-        "--policy",
-        "none",
-        "--out",
-        &inside_a_file.display().to_string(),
-    ]);
-    assert_user_error(&output, "--out");
-    let output = amod_sim(&[
-        "collect",
-        "--scenario",
-        &builtin,
-        "--steps",
-        "5",
-        "--out",
-        "/nonexistent/amod/data.json",
-    ]);
-    assert_user_error(&output, "/nonexistent/amod does not exist");
-    let output = amod_sim(&[
-        "run",
-        "--scenario",
-        &builtin,
-        "--policy",
-        "none",
-        "--connect",
-        "tcp/999.1.1.1:7447",
-    ]);
-    assert_user_error(&output, "tcp/999.1.1.1:7447");
+    let inside_a_file = file.join("series").display().to_string();
+    let none = ["run", "--scenario", &builtin, "--policy", "none"];
+    let collect = ["collect", "--scenario", &builtin, "--steps", "5"];
+    for (command, flags, expected) in [
+        (&none, ["--out", &inside_a_file], "--out"),
+        (
+            &collect,
+            ["--out", "/nonexistent/amod/data.json"],
+            "/nonexistent/amod does not exist",
+        ),
+        (
+            &none,
+            ["--connect", "tcp/999.1.1.1:7447"],
+            "tcp/999.1.1.1:7447",
+        ),
+    ] {
+        let args: Vec<&str> = command.iter().copied().chain(flags).collect();
+        assert_user_error(&amod_sim(&args), expected);
+    }
 }
 
 #[test]

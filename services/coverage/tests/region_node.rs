@@ -95,6 +95,17 @@ fn feed(node: &mut RegionNode, city: &City, tick: Tick) -> Vec<Output> {
     out
 }
 
+/// No plan, no transfer: nobody is sent to another region.
+fn assert_no_transfers(out: &[Output]) {
+    assert!(
+        batches(out)
+            .iter()
+            .flat_map(|b| &b.targets)
+            .all(|t| t.reason != TargetReason::Relocate as i32),
+        "no plan, no transfer"
+    );
+}
+
 fn reports(out: &[Output]) -> Vec<&RegionReport> {
     out.iter()
         .filter_map(|o| match o {
@@ -248,13 +259,7 @@ fn in_live_mode_a_lost_plan_is_given_up_and_a_late_one_takes_force() {
     let seqs: Vec<u64> = batches(&out).iter().map(|b| b.tick_seq).collect();
     assert_eq!(seqs, [2, 3]);
     assert_eq!(node.stats().plans_missed, 1);
-    assert!(
-        batches(&out)
-            .iter()
-            .flat_map(|b| &b.targets)
-            .all(|t| t.reason != TargetReason::Relocate as i32),
-        "no plan, no transfer"
-    );
+    assert_no_transfers(&out);
     // The plan comes late: in force from the next tick.
     assert!(node.on_plan(plan(2, regions, 2.0)).is_empty());
     let out = feed(&mut node, &city, tick(4, 0, false));
@@ -279,13 +284,7 @@ fn in_lockstep_a_tick_after_a_missing_plan_releases_the_region() {
     let seqs: Vec<u64> = batches(&out).iter().map(|b| b.tick_seq).collect();
     assert_eq!(seqs, [2, 3]);
     assert_eq!(node.stats().plans_missed, 1);
-    assert!(
-        batches(&out)
-            .iter()
-            .flat_map(|b| &b.targets)
-            .all(|t| t.reason != TargetReason::Relocate as i32),
-        "no plan, no transfer"
-    );
+    assert_no_transfers(&out);
     let out = feed(&mut node, &city, tick(4, 0, true));
     assert_eq!(batches(&out).len(), 1);
 }
