@@ -15,11 +15,13 @@ pub use zenoh::Session;
 mod assembler;
 mod clock;
 mod node;
+mod run_end;
 pub use assembler::{Assembler, Next, Refused, Slot};
 pub use clock::{
     Clock, ClockArgs, ClockError, MAX_LAG_TICKS, MAX_SKEW_TICKS, OFF_CLOCK, WallClock, unix_now_s,
 };
 pub use node::{NodeArgs, NodeContext, NodeSetup, node_main, on_known_nodes};
+pub use run_end::RunEnds;
 
 /// A failure of the bus.
 #[derive(Debug, thiserror::Error)]

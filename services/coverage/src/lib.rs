@@ -137,7 +137,12 @@ pub async fn run(
     let rejections = Rejections::default();
     let region = config.region;
     let wall_clock = config.wall_clock.clone();
-    let mut node = RegionNode::new(city, config, rejections.clone())?;
+    let fresh = {
+        let (city, config, rejections) = (city.clone(), config.clone(), rejections.clone());
+        move || RegionNode::new(city.clone(), config.clone(), rejections.clone())
+    };
+    let mut node = fresh()?;
+    let mut run_ends = amod_bus::RunEnds::watch(&session, &keys).await?;
     let mut clock = Clock::new(&session, &keys.clock(), wall_clock, rejections.clone()).await?;
     let mut vehicles: Subscription<RegionVehicles> =
         Subscription::new(&session, &keys.region_vehicles(region), rejections.clone()).await?;
@@ -152,13 +157,29 @@ pub async fn run(
         amod_bus::declare_alive(&session, keys.alive(Role::Coverage, &region.to_string())).await?;
     tracing::info!(region, "region node up");
     loop {
+        // A message after the end of a run belongs to the next one: start
+        // afresh (docs/coverage.md, "Runs one after another").
+        macro_rules! next_run {
+            () => {
+                if run_ends.take_over() {
+                    tracing::info!(
+                        region,
+                        "the fleet's run is over: serving the next one afresh"
+                    );
+                    node = fresh()?;
+                }
+            };
+        }
         let outputs = tokio::select! {
+            _ = run_ends.next() => continue,
             tick = clock.recv() => {
+                next_run!();
                 let Some(tick) = tick else { break };
                 node.on_tick(tick.message)
             }
             snapshot = vehicles.recv() => {
                 let Some(snapshot) = snapshot else { break };
+                next_run!();
                 if clock.refuses(snapshot.message.tick_seq) {
                     node.reject(format!("region/{region}/vehicles: {OFF_CLOCK}"));
                     continue;
@@ -167,6 +188,7 @@ pub async fn run(
             }
             events = requests.recv() => {
                 let Some(events) = events else { break };
+                next_run!();
                 if clock.refuses(events.message.tick_seq) {
                     node.reject(format!("requests: {OFF_CLOCK}"));
                     continue;
@@ -175,6 +197,7 @@ pub async fn run(
             }
             plan = plans.recv() => {
                 let Some(plan) = plan else { break };
+                next_run!();
                 node.on_plan(plan.message)
             }
             _ = shutdown.wait() => break,

@@ -405,24 +405,43 @@ pub async fn run(
         .as_deref()
         .and_then(|path| load_window(path, &config.fleet))
         .unwrap_or_default();
-    let mut planner = Planner::new(config, window, rejections);
+    let fresh_config = config.clone();
+    let mut planner = Planner::new(config, window, rejections.clone());
+    let mut run_ends = amod_bus::RunEnds::watch(&session, &keys).await?;
     // Latency: from the last report in to the plan out.
     let mut last_report = std::time::Instant::now();
     let mut latencies: Vec<(u64, u64)> = Vec::new();
     loop {
+        // A message after the end of a run belongs to the next one: start
+        // afresh, with an empty past (the model is kept).
+        macro_rules! next_run {
+            () => {
+                if run_ends.take_over() {
+                    tracing::info!("the fleet's run is over: serving the next one afresh");
+                    planner =
+                        Planner::new(fresh_config.clone(), Window::default(), rejections.clone());
+                }
+            };
+        }
         tokio::select! {
+            _ = run_ends.next() => continue,
             tick = clock.recv() => match tick {
-                Some(t) => planner.take_tick(&t.message),
+                Some(t) => {
+                    next_run!();
+                    planner.take_tick(&t.message)
+                }
                 None => break,
             },
             report = reports.recv() => {
                 let Some(report) = report else { break };
+                next_run!();
                 last_report = std::time::Instant::now();
                 let key_region = keys.region_of(&report.key);
                 planner.take_report(key_region, report.message);
             }
             forecast = forecasts.recv() => {
                 let Some(forecast) = forecast else { break };
+                next_run!();
                 planner.take_forecast(forecast.message);
             }
             _ = shutdown.wait() => break,

@@ -77,7 +77,8 @@ pub async fn run(
 ) -> Result<LpStats, LpError> {
     let keys = Keys::new(&config.fleet)?;
     let rejections = Rejections::default();
-    let mut node = LpNode::new(city, rejections.clone());
+    let mut node = LpNode::new(city.clone(), rejections.clone());
+    let mut run_ends = amod_bus::RunEnds::watch(&session, &keys).await?;
     let mut clock = amod_bus::Clock::new(
         &session,
         &keys.clock(),
@@ -94,13 +95,26 @@ pub async fn run(
     let _token = amod_bus::declare_alive(&session, keys.alive(Role::Lp, "0")).await?;
     tracing::info!("LP node up");
     loop {
+        // A message after the end of a run belongs to the next one: start
+        // afresh (docs/coverage.md, "Runs one after another").
+        macro_rules! next_run {
+            () => {
+                if run_ends.take_over() {
+                    tracing::info!("the fleet's run is over: serving the next one afresh");
+                    node = LpNode::new(city.clone(), rejections.clone());
+                }
+            };
+        }
         let outputs = tokio::select! {
+            _ = run_ends.next() => continue,
             tick = clock.recv() => {
                 let Some(tick) = tick else { break };
+                next_run!();
                 node.on_tick(tick.message)
             }
             snapshot = vehicles.recv() => {
                 let Some(snapshot) = snapshot else { break };
+                next_run!();
                 let key_region = keys.region_of(&snapshot.key);
                 if clock.refuses(snapshot.message.tick_seq) {
                     node.reject(format!("region/*/vehicles: {OFF_CLOCK}"));
@@ -110,6 +124,7 @@ pub async fn run(
             }
             events = requests.recv() => {
                 let Some(events) = events else { break };
+                next_run!();
                 if clock.refuses(events.message.tick_seq) {
                     node.reject(format!("requests: {OFF_CLOCK}"));
                     continue;
