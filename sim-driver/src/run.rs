@@ -169,20 +169,6 @@ pub struct RunSettings {
     pub strict: bool,
 }
 
-/// A node that did not answer in lockstep, over a span of ticks (its role
-/// carried out degraded: a region uncontrolled).
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct DegradedSpan {
-    /// The role, e.g. `region/3`.
-    pub role: String,
-    /// The first tick not answered.
-    pub from_tick: u64,
-    /// The last tick not answered (`null`: until the end of the run).
-    pub to_tick: Option<u64>,
-    /// Ticks not answered in the span.
-    pub ticks: u64,
-}
-
 /// What a run prints with `--json`. Timing keys are `wall_s` and those
 /// ending in `_ms` or `_us`; every other key is identical for the same
 /// scenario, policy and seed.
@@ -229,7 +215,7 @@ pub struct RunReport {
     pub targets_applied: u64,
     /// Lockstep without `strict`: the nodes that did not answer, span by
     /// span (empty when every node answered every tick).
-    pub degraded: Vec<DegradedSpan>,
+    pub degraded: Vec<crate::fleet::Degraded>,
     /// Refused messages by role (`fleet`, and the nodes embedded in this
     /// process: `region/<r>`, `deepc`, `lp`, warm-up stand-ins), then by
     /// reason; roles that refused nothing are left out. Nodes in other
@@ -351,16 +337,7 @@ pub fn report(
         } else {
             [("fleet".to_owned(), stats.rejected.clone())].into()
         },
-        degraded: stats
-            .degraded
-            .iter()
-            .map(|d| DegradedSpan {
-                role: d.role.clone(),
-                from_tick: d.from_tick,
-                to_tick: d.to_tick,
-                ticks: d.ticks,
-            })
-            .collect(),
+        degraded: stats.degraded.clone(),
         ticks: stats.ticks,
         warmup_s: city.scenario.time.warmup_s,
         window_s: city.scenario.time.window_s,

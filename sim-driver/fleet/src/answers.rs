@@ -48,11 +48,10 @@ pub(crate) async fn await_regions(
     let mut answers: BTreeMap<u32, Vec<Command>> = BTreeMap::new();
     // Regions whose node stopped answering are not waited for, only heard
     // during a short grace once the others are in.
-    let down: Vec<u32> = stats
-        .degraded
+    let down: Vec<u32> = expected
         .iter()
-        .filter(|d| d.to_tick.is_none())
-        .filter_map(|d| region_of_role(&d.role))
+        .copied()
+        .filter(|&r| stats.open_span(r).is_some())
         .collect();
     let awaited = |answers: &BTreeMap<u32, Vec<Command>>| {
         expected
@@ -98,7 +97,7 @@ pub(crate) async fn await_regions(
                     "region node {r} did not answer: its region goes uncontrolled until it answers again"
                 );
                 stats.degraded.push(Degraded {
-                    role: format!("region/{r}"),
+                    role: Degraded::region_role(r),
                     from_tick: tick.seq,
                     to_tick: None,
                     ticks: 0,
@@ -129,8 +128,8 @@ pub(crate) async fn await_regions(
         }
     }
     // Close the spans of nodes that answered again; count the others' tick.
-    for span in stats.degraded.iter_mut().filter(|d| d.to_tick.is_none()) {
-        let Some(region) = region_of_role(&span.role) else {
+    for &region in expected {
+        let Some(span) = stats.open_span(region) else {
             continue;
         };
         if answers.contains_key(&region) {
@@ -140,7 +139,7 @@ pub(crate) async fn await_regions(
                 tick = tick.seq,
                 "region node {region} answers again"
             );
-        } else if expected.contains(&region) {
+        } else {
             span.ticks += 1;
         }
     }
@@ -171,16 +170,11 @@ fn track_live_silence(
     last_applied: &BTreeMap<u32, u64>,
 ) {
     for &region in expected {
-        let role = format!("region/{region}");
         let heard = last_applied
             .get(&region)
             .copied()
             .unwrap_or(first_controlled.saturating_sub(1));
-        let open = stats
-            .degraded
-            .iter_mut()
-            .find(|d| d.role == role && d.to_tick.is_none());
-        match open {
+        match stats.open_span(region) {
             Some(span) if heard >= span.from_tick => {
                 span.to_tick = Some(heard.saturating_sub(1));
                 span.ticks = heard - span.from_tick;
@@ -194,7 +188,7 @@ fn track_live_silence(
                     "region node {region} sent nothing for {LIVE_SILENCE_TICKS} ticks: its region is uncontrolled"
                 );
                 stats.degraded.push(Degraded {
-                    role,
+                    role: Degraded::region_role(region),
                     from_tick: heard + 1,
                     to_tick: None,
                     ticks: tick - heard,
@@ -209,11 +203,6 @@ fn track_live_silence(
 /// a node that stopped answering (a restarted node answers as fast as the
 /// others, so it is heard again at once).
 const DOWN_GRACE: Duration = Duration::from_millis(20);
-
-/// The region of a degraded role `region/<r>`.
-fn region_of_role(role: &str) -> Option<u32> {
-    role.strip_prefix("region/")?.parse().ok()
-}
 
 /// Live mode: applies every region batch that came since the last tick,
 /// the newest of each expected region once (older or repeated ones are

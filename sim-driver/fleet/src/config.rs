@@ -89,7 +89,7 @@ pub struct FleetConfig {
 
 /// A span of ticks during which a node did not answer and its role was
 /// carried out degraded (a region uncontrolled).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Degraded {
     /// The role, e.g. `region/3`.
     pub role: String,
@@ -197,6 +197,24 @@ pub enum FleetError {
         /// Where the run stopped.
         sim_time_s: f64,
     },
+}
+
+impl Degraded {
+    /// The role of region `region`'s node.
+    pub fn region_role(region: u32) -> String {
+        format!("region/{region}")
+    }
+}
+
+impl FleetStats {
+    /// The open span (no `to_tick` yet) of region `region`'s node, if it is
+    /// degraded now.
+    pub(crate) fn open_span(&mut self, region: u32) -> Option<&mut Degraded> {
+        let role = Degraded::region_role(region);
+        self.degraded
+            .iter_mut()
+            .find(|d| d.role == role && d.to_tick.is_none())
+    }
 }
 
 impl FleetError {

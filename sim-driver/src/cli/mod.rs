@@ -133,9 +133,14 @@ impl ScenarioArgs {
 fn check_out_dir(dir: &std::path::Path) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir)
         .with_context(|| format!("--out {}: cannot create the directory", dir.display()))?;
+    probe_writable(dir)
+        .with_context(|| format!("--out {}: cannot write into the directory", dir.display()))
+}
+
+/// Writes and removes an empty file in `dir`: whether files can be made there.
+fn probe_writable(dir: &std::path::Path) -> std::io::Result<()> {
     let probe = dir.join(".amod-write-check");
-    std::fs::write(&probe, b"")
-        .with_context(|| format!("--out {}: cannot write into the directory", dir.display()))?;
+    std::fs::write(&probe, b"")?;
     let _ = std::fs::remove_file(&probe);
     Ok(())
 }
@@ -158,16 +163,13 @@ fn check_out_file(path: &std::path::Path) -> anyhow::Result<()> {
             parent.display()
         );
     }
-    let probe = parent.join(".amod-write-check");
-    std::fs::write(&probe, b"").with_context(|| {
+    probe_writable(parent).with_context(|| {
         format!(
             "--out {}: cannot write into {}",
             path.display(),
             parent.display()
         )
-    })?;
-    let _ = std::fs::remove_file(&probe);
-    Ok(())
+    })
 }
 
 /// A list of seeds (one clap value).

@@ -177,15 +177,11 @@ pub fn spread_od(network: &Network, rows: &[OdRow], max_m: f64, step_deg: [f64; 
         }
     }
     out.cells = cells;
-    out.pairs = flows
-        .into_iter()
-        .filter(|&(_, trips)| trips > 0.0)
-        .map(|((origin, destination), trips)| CellPair {
-            origin,
-            destination,
-            trips,
-        })
-        .collect();
+    out.pairs = super::od::positive_flows(flows, |origin, destination, trips| CellPair {
+        origin,
+        destination,
+        trips,
+    });
     out
 }
 

@@ -139,16 +139,26 @@ pub fn snap_od(network: &Network, rows: &[OdRow], max_m: f64) -> SnappedOd {
             _ => out.trips_dropped += row.trips,
         }
     }
-    out.pairs = flows
+    out.pairs = positive_flows(flows, |origin, destination, trips| OdPair {
+        origin,
+        destination,
+        trips,
+    });
+    out
+}
+
+/// The flows with trips, as pairs made by `pair(origin, destination,
+/// trips)`, in (origin, destination) order: how node and cell tables alike
+/// keep their flows.
+pub(super) fn positive_flows<P>(
+    flows: BTreeMap<(u32, u32), f64>,
+    pair: impl Fn(u32, u32, f64) -> P,
+) -> Vec<P> {
+    flows
         .into_iter()
         .filter(|&(_, trips)| trips > 0.0)
-        .map(|((origin, destination), trips)| OdPair {
-            origin,
-            destination,
-            trips,
-        })
-        .collect();
-    out
+        .map(|((origin, destination), trips)| pair(origin, destination, trips))
+        .collect()
 }
 
 #[cfg(test)]
