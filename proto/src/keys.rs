@@ -139,6 +139,24 @@ impl Keys {
         format!("{}/lp/targets", self.prefix)
     }
 
+    /// Refusal counts of node `id` in role `role`, node → fleet.
+    pub fn rejections(&self, role: Role, id: &str) -> String {
+        format!("{}/rejections/{role}/{id}", self.prefix)
+    }
+
+    /// Refusal counts of every node (a subscription key).
+    pub fn all_rejections(&self) -> String {
+        format!("{}/rejections/*/*", self.prefix)
+    }
+
+    /// The role and id of a `rejections/<role>/<id>` key of this fleet.
+    pub fn rejections_of<'k>(&self, key: &'k str) -> Option<(&'k str, &'k str)> {
+        let rest = key
+            .strip_prefix(&self.prefix)?
+            .strip_prefix("/rejections/")?;
+        rest.split_once('/')
+    }
+
     /// Liveliness token of node `id` in role `role`.
     pub fn alive(&self, role: Role, id: &str) -> String {
         format!("{}/alive/{role}/{id}", self.prefix)
@@ -179,6 +197,10 @@ mod tests {
             "amod/test-1/alive/coverage/2"
         );
         assert_eq!(keys.all_alive(Role::Deepc), "amod/test-1/alive/deepc/*");
+        let counts = keys.rejections(Role::Coverage, "3");
+        assert_eq!(counts, "amod/test-1/rejections/coverage/3");
+        assert_eq!(keys.rejections_of(&counts), Some(("coverage", "3")));
+        assert_eq!(keys.all_rejections(), "amod/test-1/rejections/*/*");
         Ok(())
     }
 

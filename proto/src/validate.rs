@@ -5,7 +5,7 @@
 //! at the top of `amod/v1/common.proto`):
 //!
 //! - the payload is at most [`MAX_PAYLOAD_BYTES`], checked before decoding;
-//! - sequence numbers, steps and ids count from 1: 0 means "not set";
+//! - sequence numbers, steps, epochs and ids count from 1: 0 means "not set";
 //! - enums must name a known value other than `UNSPECIFIED`;
 //! - floating-point fields are finite, counts and ratios are non-negative;
 //! - matrices have exactly `R × R` (or `N × R`) entries, with `1 ≤ R ≤` [`MAX_REGIONS`];
@@ -17,8 +17,8 @@
 use prost::Message;
 
 use crate::v1::{
-    DemandForecast, RegionReport, RegionVehicles, RequestEventKind, RequestEvents, SolverStatus,
-    TargetBatch, TargetReason, Tick, TransferPlan, VehicleStatus,
+    DemandForecast, RegionReport, RegionVehicles, RejectionCounts, RequestEventKind, RequestEvents,
+    SolverStatus, TargetBatch, TargetReason, Tick, TransferPlan, VehicleStatus,
 };
 
 /// Largest payload accepted, in bytes (checked before decoding).
@@ -27,6 +27,10 @@ pub const MAX_PAYLOAD_BYTES: usize = 1 << 20;
 pub const MAX_REGIONS: u32 = 64;
 /// Largest forecast horizon, in upper steps.
 pub const MAX_HORIZON: u32 = 1024;
+/// Most reasons a `RejectionCounts` may list.
+pub const MAX_REJECTION_REASONS: usize = 64;
+/// Longest reason a `RejectionCounts` may name, in bytes.
+pub const MAX_REASON_BYTES: usize = 256;
 /// Tolerance on ratio row sums and on the forecast's origin/destination identity.
 pub const RATIO_TOLERANCE: f64 = 1e-6;
 
@@ -118,6 +122,14 @@ pub enum ValidationError {
         row: usize,
         /// The row's sum.
         sum: f64,
+    },
+    /// A list names the same entry twice.
+    #[error("`{field}` names {entry:?} twice")]
+    Repeated {
+        /// Path of the list.
+        field: String,
+        /// The entry named twice.
+        entry: String,
     },
     /// Two fields that must agree do not.
     #[error("`{field}` at step {index}: origins sum to {origins}, destinations to {destinations}")]
@@ -234,6 +246,7 @@ impl Validate for Tick {
     const NAME: &'static str = "Tick";
     fn validate(&self) -> Result<(), ValidationError> {
         required(self.seq, || "Tick.seq".into())?;
+        required(self.epoch, || "Tick.epoch".into())?;
         if self.upper_due {
             required(self.upper_step, || "Tick.upper_step".into())?;
         }
@@ -245,6 +258,7 @@ impl Validate for RegionVehicles {
     const NAME: &'static str = "RegionVehicles";
     fn validate(&self) -> Result<(), ValidationError> {
         required(self.tick_seq, || "RegionVehicles.tick_seq".into())?;
+        required(self.epoch, || "RegionVehicles.epoch".into())?;
         for (i, vehicle) in self.vehicles.iter().enumerate() {
             let field = |name: &str| format!("RegionVehicles.vehicles[{i}].{name}");
             required(vehicle.id.into(), || field("id"))?;
@@ -271,6 +285,7 @@ impl Validate for RequestEvents {
     const NAME: &'static str = "RequestEvents";
     fn validate(&self) -> Result<(), ValidationError> {
         required(self.tick_seq, || "RequestEvents.tick_seq".into())?;
+        required(self.epoch, || "RequestEvents.epoch".into())?;
         for (i, event) in self.events.iter().enumerate() {
             let field = |name: &str| format!("RequestEvents.events[{i}].{name}");
             required(event.request_id, || field("request_id"))?;
@@ -293,6 +308,7 @@ impl Validate for RegionReport {
     const NAME: &'static str = "RegionReport";
     fn validate(&self) -> Result<(), ValidationError> {
         required(self.step, || "RegionReport.step".into())?;
+        required(self.epoch, || "RegionReport.epoch".into())?;
         // A region index is checked against the city by the receiver; here only
         // that it could be one.
         if self.region >= MAX_REGIONS {
@@ -310,6 +326,7 @@ impl Validate for DemandForecast {
     const NAME: &'static str = "DemandForecast";
     fn validate(&self) -> Result<(), ValidationError> {
         required(self.step, || "DemandForecast.step".into())?;
+        required(self.epoch, || "DemandForecast.epoch".into())?;
         let regions = dimension(self.regions, MAX_REGIONS, "DemandForecast.regions")?;
         let horizon = dimension(self.horizon, MAX_HORIZON, "DemandForecast.horizon")?;
         counts(
@@ -347,6 +364,7 @@ impl Validate for TransferPlan {
     const NAME: &'static str = "TransferPlan";
     fn validate(&self) -> Result<(), ValidationError> {
         required(self.step, || "TransferPlan.step".into())?;
+        required(self.epoch, || "TransferPlan.epoch".into())?;
         let regions = dimension(self.regions, MAX_REGIONS, "TransferPlan.regions")?;
         required_enum(
             self.status,
@@ -384,6 +402,7 @@ impl Validate for TargetBatch {
     const NAME: &'static str = "TargetBatch";
     fn validate(&self) -> Result<(), ValidationError> {
         required(self.tick_seq, || "TargetBatch.tick_seq".into())?;
+        required(self.epoch, || "TargetBatch.epoch".into())?;
         for (i, target) in self.targets.iter().enumerate() {
             let field = |name: &str| format!("TargetBatch.targets[{i}].{name}");
             required(target.vehicle_id.into(), || field("vehicle_id"))?;
@@ -398,10 +417,52 @@ impl Validate for TargetBatch {
     }
 }
 
+impl Validate for RejectionCounts {
+    const NAME: &'static str = "RejectionCounts";
+    fn validate(&self) -> Result<(), ValidationError> {
+        required(self.epoch, || "RejectionCounts.epoch".into())?;
+        let field = "RejectionCounts.counts";
+        if self.counts.len() > MAX_REJECTION_REASONS {
+            return Err(ValidationError::OutOfRange {
+                field: field.into(),
+                value: self.counts.len() as u64,
+                max: MAX_REJECTION_REASONS as u64,
+            });
+        }
+        let mut seen = std::collections::BTreeSet::new();
+        for (i, count) in self.counts.iter().enumerate() {
+            let reason = &count.reason;
+            if reason.is_empty() {
+                return Err(ValidationError::Missing {
+                    field: format!("{field}[{i}].reason"),
+                });
+            }
+            if reason.len() > MAX_REASON_BYTES {
+                return Err(ValidationError::OutOfRange {
+                    field: format!("{field}[{i}].reason (bytes)"),
+                    value: reason.len() as u64,
+                    max: MAX_REASON_BYTES as u64,
+                });
+            }
+            required(count.count, || format!("{field}[{i}].count"))?;
+            if !seen.insert(reason.as_str()) {
+                return Err(ValidationError::Repeated {
+                    field: field.into(),
+                    entry: reason.clone(),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::v1::{Target, VehicleState};
+
+    /// Any run's epoch (the structure only asks for one).
+    const EPOCH: u64 = 1_800_000_000_000_000;
 
     fn plan(regions: u32) -> TransferPlan {
         let r = regions as usize;
@@ -409,6 +470,7 @@ mod tests {
             .map(|i| if i / r == i % r { 1.0 } else { 0.0 })
             .collect();
         TransferPlan {
+            epoch: EPOCH,
             step: 1,
             regions,
             transfers: vec![0.0; r * r],
@@ -422,6 +484,7 @@ mod tests {
 
     fn forecast() -> DemandForecast {
         DemandForecast {
+            epoch: EPOCH,
             step: 3,
             regions: 2,
             horizon: 2,
@@ -442,6 +505,7 @@ mod tests {
             seq: 1,
             sim_time_ms: 30_000,
             lower_due: true,
+            epoch: EPOCH,
             ..Default::default()
         };
         assert_eq!(round_trip(&tick), Ok(tick));
@@ -480,6 +544,7 @@ mod tests {
             })
         );
         let batch = TargetBatch {
+            epoch: EPOCH,
             tick_seq: 4,
             region: 0,
             targets: vec![Target {
@@ -499,6 +564,7 @@ mod tests {
     #[test]
     fn unknown_enum_value_is_refused() {
         let snapshot = RegionVehicles {
+            epoch: EPOCH,
             tick_seq: 1,
             region: 2,
             vehicles: vec![VehicleState {
@@ -535,6 +601,7 @@ mod tests {
             Err(ValidationError::NonFinite { field, .. }) if field == "TransferPlan.objective"
         ));
         let mut snapshot = RegionVehicles {
+            epoch: EPOCH,
             tick_seq: 1,
             region: 0,
             vehicles: vec![VehicleState {
@@ -628,6 +695,42 @@ mod tests {
         assert!(matches!(
             round_trip(&bad),
             Err(ValidationError::OriginsDestinationsDiffer { index: 1, .. })
+        ));
+    }
+
+    #[test]
+    fn rejection_counts_are_bounded_and_name_each_reason_once() {
+        use crate::v1::RejectionCount;
+        let count = |reason: &str, count| RejectionCount {
+            reason: reason.into(),
+            count,
+        };
+        let mut counts = RejectionCounts {
+            epoch: EPOCH,
+            counts: vec![count("clock: decode", 3), count("plan: late", 1)],
+        };
+        assert!(round_trip(&counts).is_ok());
+        counts.counts.push(count("clock: decode", 1));
+        assert!(matches!(
+            round_trip(&counts),
+            Err(ValidationError::Repeated { .. })
+        ));
+        counts.counts = vec![count("x", 0)];
+        assert!(matches!(
+            round_trip(&counts),
+            Err(ValidationError::Missing { .. })
+        ));
+        counts.counts = (0..=MAX_REJECTION_REASONS)
+            .map(|i| count(&i.to_string(), 1))
+            .collect();
+        assert!(matches!(
+            round_trip(&counts),
+            Err(ValidationError::OutOfRange { .. })
+        ));
+        counts.counts = vec![count(&"r".repeat(MAX_REASON_BYTES + 1), 1)];
+        assert!(matches!(
+            round_trip(&counts),
+            Err(ValidationError::OutOfRange { .. })
         ));
     }
 }

@@ -332,10 +332,14 @@ pub fn report(
         stale_messages: stats.stale_messages,
         stale_targets: stats.stale_targets,
         targets_applied: stats.targets_applied,
-        rejections: if stats.rejected.is_empty() {
-            Default::default()
-        } else {
-            [("fleet".to_owned(), stats.rejected.clone())].into()
+        // The fleet's own, then what the nodes told over the bus (an
+        // embedded node's exact counts replace its own later).
+        rejections: {
+            let mut by_role = stats.remote_rejections.clone();
+            if !stats.rejected.is_empty() {
+                by_role.insert("fleet".to_owned(), stats.rejected.clone());
+            }
+            by_role
         },
         degraded: stats.degraded.clone(),
         ticks: stats.ticks,

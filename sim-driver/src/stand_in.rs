@@ -85,6 +85,7 @@ pub async fn run(
                     tick_seq: tick.seq,
                     region: r,
                     targets,
+                    epoch: tick.epoch,
                 })
                 .await?;
         }

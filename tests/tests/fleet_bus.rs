@@ -89,10 +89,14 @@ async fn run_with_stand_in(
                 return;
             };
             loop {
-                tokio::select! {
-                    tick = clock.recv_async() => if tick.is_err() { return },
+                let tick = tokio::select! {
+                    tick = clock.recv_async() => match tick { Ok(t) => t, Err(_) => return },
                     _ = stop.wait() => return,
-                }
+                };
+                // The forged batch carries the run's epoch: only its tick
+                // number is wild.
+                let epoch = amod_proto::decode::<amod_proto::v1::Tick>(&tick.payload().to_bytes())
+                    .map_or(0, |t| t.epoch);
                 if rogue == Rogue::Garbage {
                     // Not a TargetBatch at all, then one that names no tick.
                     let _ = session.put(keys.region_targets(0), vec![0xff, 0x01]).await;
@@ -102,6 +106,7 @@ async fn run_with_stand_in(
                         tick_seq: u64::MAX,
                         region: 0,
                         targets: Vec::new(),
+                        epoch,
                     };
                     let bytes = prost::Message::encode_to_vec(&forged);
                     let _ = session.put(keys.region_targets(0), bytes).await;

@@ -22,7 +22,8 @@
 //! [`Assembler::slot`] asks): stale numbers, numbers more than [`WINDOW`]
 //! past the last released one, and, before anything is released, more than
 //! [`WINDOW`] numbers held. So the slots held stay bounded whatever peers
-//! send, and run epochs have one place to be added.
+//! send. Which run a part belongs to is decided before it gets here
+//! ([`crate::RunGate`]): an assembler holds the parts of one run.
 
 use std::collections::BTreeMap;
 

@@ -96,7 +96,8 @@ impl WallClock {
 
     /// The tick `seq`: lower layer due; an upper step ends at every
     /// `T_u / T_l`-th tick (step `seq / (T_u / T_l)`); never lockstep, never
-    /// a warm-up.
+    /// a warm-up, never the last. It is not on the wire, so it carries no
+    /// epoch: the fleet's snapshots carry the run's.
     pub fn tick(&self, seq: u64) -> Tick {
         let upper_due = seq.is_multiple_of(self.ticks_per_upper);
         Tick {
@@ -112,6 +113,8 @@ impl WallClock {
             run_seed: self.seed,
             lockstep: false,
             warmup: false,
+            epoch: 0,
+            last: false,
         }
     }
 
@@ -190,6 +193,12 @@ impl Clock {
             Self::Fleet(_) => false,
             Self::Wall(wall) => !wall.is_near(seq),
         }
+    }
+
+    /// Whether the ticks are the node's own (not on the wire: they carry no
+    /// run epoch, the fleet's snapshots do).
+    pub fn is_own(&self) -> bool {
+        matches!(self, Self::Wall(_))
     }
 
     /// The next tick; `None` once the fleet's session is closed.

@@ -15,13 +15,19 @@ pub use zenoh::Session;
 mod assembler;
 mod clock;
 mod node;
+mod report_rejections;
 mod run_end;
+mod run_gate;
 pub use assembler::{Assembler, Next, Refused, Slot};
 pub use clock::{
     Clock, ClockArgs, ClockError, MAX_LAG_TICKS, MAX_SKEW_TICKS, OFF_CLOCK, WallClock, unix_now_s,
 };
 pub use node::{NodeArgs, NodeContext, NodeSetup, node_main, on_known_nodes};
-pub use run_end::RunEnds;
+pub use report_rejections::{REPORT_EVERY, RejectionReporter};
+pub use run_end::Runs;
+pub use run_gate::{
+    Admit, EPOCH_MAX_AGE_S, EPOCH_MAX_LEAD_S, RUN_SILENCE, RunGate, RunRefusal, new_epoch,
+};
 
 /// A failure of the bus.
 #[derive(Debug, thiserror::Error)]
@@ -65,6 +71,24 @@ pub struct ZenohArgs {
     /// A Zenoh configuration file (JSON5); --connect and --listen are added to it.
     #[arg(long = "config", short = 'c', value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// User name to authenticate with to a router that asks for one
+    /// (Zenoh's user/password authentication; deploy/README.md).
+    #[arg(
+        long = "zenoh-user",
+        env = "AMOD_ZENOH_USER",
+        value_name = "NAME",
+        requires = "password_file"
+    )]
+    pub user: Option<String>,
+    /// File whose first line is the password of --zenoh-user (a file, so
+    /// that the password is in no process listing).
+    #[arg(
+        long = "zenoh-password-file",
+        env = "AMOD_ZENOH_PASSWORD_FILE",
+        value_name = "FILE",
+        requires = "user"
+    )]
+    pub password_file: Option<PathBuf>,
 }
 
 impl ZenohArgs {
@@ -111,6 +135,19 @@ impl ZenohArgs {
         }
         if !self.listen.is_empty() {
             insert(&mut config, "listen/endpoints", &json_list(&self.listen))?;
+        }
+        if let (Some(user), Some(path)) = (&self.user, &self.password_file) {
+            let password = std::fs::read_to_string(path)
+                .map_err(|e| BusError::Config(format!("--zenoh-password-file {}: {e}", path.display())))?;
+            let password = password.lines().next().unwrap_or("").trim();
+            if password.is_empty() {
+                return Err(BusError::Config(format!(
+                    "--zenoh-password-file {}: the first line is empty",
+                    path.display()
+                )));
+            }
+            insert(&mut config, "transport/auth/usrpwd/user", &format!("{user:?}"))?;
+            insert(&mut config, "transport/auth/usrpwd/password", &format!("{password:?}"))?;
         }
         Ok(config)
     }
@@ -178,7 +215,7 @@ pub fn loopback_args(listen: Option<String>, connect: Option<String>) -> ZenohAr
     ZenohArgs {
         connect: connect.into_iter().collect(),
         listen: listen.into_iter().collect(),
-        config: None,
+        ..ZenohArgs::default()
     }
 }
 
@@ -365,7 +402,13 @@ fn queue_full(rejections: &Rejections, key: &str) {
 
 fn reject(rejections: &Rejections, key: &str, error: &ValidationError) {
     tracing::debug!(key, %error, "dropped an invalid message");
-    rejections.count(format!("{}: {}", key, short_reason(error)));
+    rejections.count(format!("{}: {}", key_part(key), short_reason(error)));
+}
+
+/// The part of `key` after `amod/<fleet>/`: how every reason names the key
+/// (`region/0/vehicles: …`, `plan: …`).
+pub fn key_part(key: &str) -> &str {
+    key.splitn(3, '/').nth(2).unwrap_or(key)
 }
 
 /// A stable, short label of a validation error for counting.
@@ -373,6 +416,10 @@ pub fn short_reason(error: &ValidationError) -> &'static str {
     match error {
         ValidationError::TooLarge { .. } => "too large",
         ValidationError::Decode { .. } => "does not decode",
+        // Named apart: a fleet written before run epochs sends none.
+        ValidationError::Missing { field } if field.ends_with(".epoch") => {
+            "missing field epoch (the run's epoch, docs/protocol.md)"
+        }
         ValidationError::Missing { .. } => "missing field",
         ValidationError::UnknownEnum { .. } => "unknown enum value",
         ValidationError::NonFinite { .. } => "non-finite number",
@@ -382,6 +429,7 @@ pub fn short_reason(error: &ValidationError) -> &'static str {
         ValidationError::OutOfRange { .. } => "out of range",
         ValidationError::RatioRowSum { .. } => "ratio row sum",
         ValidationError::OriginsDestinationsDiffer { .. } => "origins differ from destinations",
+        ValidationError::Repeated { .. } => "entry named twice",
     }
 }
 

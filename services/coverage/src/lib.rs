@@ -142,7 +142,7 @@ pub async fn run(
         move || RegionNode::new(city.clone(), config.clone(), rejections.clone())
     };
     let mut node = fresh()?;
-    let mut run_ends = amod_bus::RunEnds::watch(&session, &keys).await?;
+    let mut runs = amod_bus::Runs::watch(&session, &keys).await?;
     let mut clock = Clock::new(&session, &keys.clock(), wall_clock, rejections.clone()).await?;
     let mut vehicles: Subscription<RegionVehicles> =
         Subscription::new(&session, &keys.region_vehicles(region), rejections.clone()).await?;
@@ -152,56 +152,80 @@ pub async fn run(
         Subscription::new(&session, &keys.plan(), rejections.clone()).await?;
     let targets = Publisher::new(&session, keys.region_targets(region)).await?;
     let reports = Publisher::new(&session, keys.region_report(region)).await?;
+    let reporter_id = if config.warmup_only {
+        format!("{region}-warmup")
+    } else {
+        region.to_string()
+    };
+    let mut reporter = amod_bus::RejectionReporter::new(
+        &session,
+        keys.rejections(Role::Coverage, &reporter_id),
+        rejections.clone(),
+    )
+    .await?;
     // Declared last: whoever sees the token can rely on the subscriptions.
     let _token =
         amod_bus::declare_alive(&session, keys.alive(Role::Coverage, &region.to_string())).await?;
     tracing::info!(region, "region node up");
     loop {
-        // A message after the end of a run belongs to the next one: start
-        // afresh (docs/coverage.md, "Runs one after another").
-        macro_rules! next_run {
-            () => {
-                if run_ends.take_over() {
-                    tracing::info!(
-                        region,
-                        "the fleet's run is over: serving the next one afresh"
-                    );
-                    node = fresh()?;
+        // Only the run served is taken in hand; the first message of a new
+        // one starts the node afresh (docs/protocol.md, "Runs and epochs").
+        macro_rules! admit {
+            ($epoch:expr, $part:expr) => {
+                match runs.take($epoch) {
+                    Ok(true) => node = fresh()?,
+                    Ok(false) => {}
+                    Err(refusal) => {
+                        node.reject(format!("{}: {}", $part, refusal.reason()));
+                        continue;
+                    }
                 }
             };
         }
+        let mut last = false;
         let outputs = tokio::select! {
-            _ = run_ends.next() => continue,
+            _ = runs.next() => continue,
             tick = clock.recv() => {
-                next_run!();
                 let Some(tick) = tick else { break };
-                node.on_tick(tick.message)
+                let tick = tick.message;
+                if !clock.is_own() {
+                    admit!(tick.epoch, "clock");
+                }
+                last = tick.last;
+                let outputs = node.on_tick(tick);
+                if last {
+                    runs.end();
+                }
+                outputs
             }
             snapshot = vehicles.recv() => {
                 let Some(snapshot) = snapshot else { break };
-                next_run!();
+                let part = format!("region/{region}/vehicles");
                 if clock.refuses(snapshot.message.tick_seq) {
-                    node.reject(format!("region/{region}/vehicles: {OFF_CLOCK}"));
+                    node.reject(format!("{part}: {OFF_CLOCK}"));
                     continue;
                 }
+                admit!(snapshot.message.epoch, part);
                 node.on_snapshot(snapshot.message)
             }
             events = requests.recv() => {
                 let Some(events) = events else { break };
-                next_run!();
                 if clock.refuses(events.message.tick_seq) {
                     node.reject(format!("requests: {OFF_CLOCK}"));
                     continue;
                 }
+                admit!(events.message.epoch, "requests");
                 node.on_events(events.message)
             }
             plan = plans.recv() => {
                 let Some(plan) = plan else { break };
-                next_run!();
+                admit!(plan.message.epoch, "plan");
                 node.on_plan(plan.message)
             }
             _ = shutdown.wait() => break,
         };
+        // Before the answer to the last tick: the fleet then holds them.
+        reporter.publish(runs.epoch(), last).await;
         for output in outputs {
             match output {
                 Output::Report(report) => reports.put(&report).await?,

@@ -191,7 +191,10 @@ impl RegionNode {
         }
         match self.incoming.slot(snapshot.tick_seq) {
             Ok(slot) => slot.snapshot = Some(snapshot),
-            Err(refused) => self.refused("vehicles", refused),
+            Err(refused) => {
+                let part = format!("region/{}/vehicles", self.config.region);
+                self.refused(&part, refused);
+            }
         }
         self.drain()
     }
@@ -360,6 +363,7 @@ impl RegionNode {
             requests_from: counts.from,
             requests_to: counts.to,
             answered: counts.answered,
+            epoch: snapshot.epoch,
         })
     }
 
@@ -436,6 +440,7 @@ impl RegionNode {
             tick_seq: tick.seq,
             region: self.config.region,
             targets,
+            epoch: snapshot.epoch,
         }
     }
 

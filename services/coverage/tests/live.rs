@@ -126,11 +126,13 @@ async fn a_missing_plan_does_not_stall_the_region_node_in_live_mode() {
         let vehicles = vehicles.clone();
         async move {
             let snapshot = RegionVehicles {
+                epoch: common::epoch(),
                 tick_seq: seq,
                 region: REGION,
                 vehicles,
             };
             let events = RequestEvents {
+                epoch: common::epoch(),
                 tick_seq: seq,
                 events: Vec::new(),
             };
@@ -199,11 +201,13 @@ async fn a_node_started_mid_step_reports_only_whole_steps() {
     // 2..=6 here, ending at tick 6); step 2 ends at tick 8.
     for (seq, upper_step) in [(5, 0), (6, 1), (7, 0), (8, 2)] {
         let snapshot = RegionVehicles {
+            epoch: common::epoch(),
             tick_seq: seq,
             region: REGION,
             vehicles: Vec::new(),
         };
         let events = RequestEvents {
+            epoch: common::epoch(),
             tick_seq: seq,
             events: vec![v1::RequestEvent {
                 request_id: seq,

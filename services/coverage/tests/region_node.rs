@@ -54,6 +54,7 @@ fn snapshot(city: &City, seq: u64) -> RegionVehicles {
         ..Default::default()
     });
     RegionVehicles {
+        epoch: common::epoch(),
         tick_seq: seq,
         region: REGION,
         vehicles,
@@ -72,6 +73,7 @@ fn events(city: &City, seq: u64) -> RequestEvents {
         vehicle_id: 0,
     };
     RequestEvents {
+        epoch: common::epoch(),
         tick_seq: seq,
         events: vec![
             event(10 * seq, RequestEventKind::Issued, 0),
@@ -141,6 +143,7 @@ fn a_step_report_counts_every_tick_of_the_step_whatever_the_order() {
     assert_eq!(
         *report[0],
         RegionReport {
+            epoch: common::epoch(),
             step: 1,
             region: REGION,
             empty_vehicles: 10,

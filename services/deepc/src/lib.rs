@@ -35,7 +35,9 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use amod_bus::{BusError, Publisher, Rejections, Session, Shutdown, Subscription, WallClock};
+use amod_bus::{
+    Admit, BusError, Publisher, Rejections, Session, Shutdown, Subscription, WallClock,
+};
 use amod_deepc_core::Model;
 use amod_proto::keys::Role;
 use amod_proto::v1::{self, DemandForecast, RegionReport};
@@ -184,6 +186,8 @@ pub fn history_forecast(
         horizon: horizon as u32,
         requests_from: o.iter().copied().cycle().take(horizon * regions).collect(),
         requests_to: d.iter().copied().cycle().take(horizon * regions).collect(),
+        // Made here, never on the wire: of no run.
+        epoch: 0,
     }
 }
 
@@ -259,6 +263,10 @@ impl DeepcSettings {
 pub struct Window {
     /// Deployment it belongs to.
     pub fleet: String,
+    /// The run it belongs to (its epoch): a node restarted into that run
+    /// resumes from it, a node serving another run starts afresh.
+    #[serde(default)]
+    pub epoch: u64,
     /// Last upper step whose reports were taken.
     pub last_step: u64,
     /// The last T_ini steps, oldest first.
@@ -374,6 +382,12 @@ pub async fn run(
     let mut forecasts: Subscription<DemandForecast> =
         Subscription::new(&session, &keys.forecast(), rejections.clone()).await?;
     let plans = Publisher::new(&session, keys.plan()).await?;
+    let mut reporter = amod_bus::RejectionReporter::new(
+        &session,
+        keys.rejections(Role::Deepc, if config.warmup_only { "warmup" } else { "0" }),
+        rejections.clone(),
+    )
+    .await?;
     let _token = amod_bus::declare_alive(&session, keys.alive(Role::Deepc, "0")).await?;
     let window_file = match &config.mode {
         PlannerMode::Deepc(settings) => settings.window_file.clone(),
@@ -407,50 +421,78 @@ pub async fn run(
         .unwrap_or_default();
     let fresh_config = config.clone();
     let mut planner = Planner::new(config, window, rejections.clone());
-    let mut run_ends = amod_bus::RunEnds::watch(&session, &keys).await?;
+    let mut runs = amod_bus::Runs::watch(&session, &keys).await?;
     // Latency: from the last report in to the plan out.
     let mut last_report = std::time::Instant::now();
     let mut latencies: Vec<(u64, u64)> = Vec::new();
     loop {
-        // A message after the end of a run belongs to the next one: start
-        // afresh, with an empty past (the model is kept).
-        macro_rules! next_run {
-            () => {
-                if run_ends.take_over() {
-                    tracing::info!("the fleet's run is over: serving the next one afresh");
-                    planner =
-                        Planner::new(fresh_config.clone(), Window::default(), rejections.clone());
+        // Only the run served is taken in hand; the first message of a new
+        // one starts the planner afresh with an empty past (the model is
+        // kept), unless it is the run of the window resumed from.
+        macro_rules! admit {
+            ($epoch:expr, $part:expr) => {
+                let served = runs.epoch();
+                match runs.admit($epoch) {
+                    Admit::Current => {}
+                    Admit::NewRun => {
+                        let resumed = planner.window_epoch();
+                        if served != 0 || (resumed != 0 && resumed != $epoch) {
+                            tracing::info!(epoch = $epoch, "serving a new run afresh");
+                            planner = Planner::new(
+                                fresh_config.clone(),
+                                Window::default(),
+                                rejections.clone(),
+                            );
+                        }
+                    }
+                    Admit::Refused(refusal) => {
+                        rejections.count(format!("{}: {}", $part, refusal.reason()));
+                        continue;
+                    }
                 }
             };
         }
+        let mut last = false;
         tokio::select! {
-            _ = run_ends.next() => continue,
+            _ = runs.next() => continue,
             tick = clock.recv() => match tick {
                 Some(t) => {
-                    next_run!();
-                    planner.take_tick(&t.message)
+                    if !clock.is_own() {
+                        admit!(t.message.epoch, "clock");
+                    }
+                    planner.take_tick(&t.message);
+                    last = t.message.last;
+                    if last {
+                        runs.end();
+                    }
                 }
                 None => break,
             },
             report = reports.recv() => {
                 let Some(report) = report else { break };
-                next_run!();
+                admit!(report.message.epoch, "region/*/report");
                 last_report = std::time::Instant::now();
                 let key_region = keys.region_of(&report.key);
                 planner.take_report(key_region, report.message);
             }
             forecast = forecasts.recv() => {
                 let Some(forecast) = forecast else { break };
-                next_run!();
+                admit!(forecast.message.epoch, "forecast");
                 planner.take_forecast(forecast.message);
             }
             _ = shutdown.wait() => break,
         }
+        reporter.publish(runs.epoch(), last).await;
         // One step at a time: each plan goes out as soon as it is made.
         while let Some(actions) = planner.next_actions() {
             for action in actions {
                 match action {
                     Action::Publish(plan) => {
+                        // The plan belongs to the run served.
+                        let plan = v1::TransferPlan {
+                            epoch: runs.epoch(),
+                            ..plan
+                        };
                         plans.put(&plan).await?;
                         let latency_us = last_report.elapsed().as_micros() as u64;
                         tracing::debug!(step = plan.step, latency_us, "plan published");
@@ -458,7 +500,13 @@ pub async fn run(
                     }
                     Action::SaveWindow(window) => {
                         if let Some(path) = &window_file {
-                            save_window(path, &window);
+                            save_window(
+                                path,
+                                &Window {
+                                    epoch: runs.epoch(),
+                                    ..window
+                                },
+                            );
                         }
                     }
                     Action::RecordInstance(instance) => {

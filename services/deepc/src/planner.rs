@@ -92,6 +92,11 @@ impl Planner {
         }
     }
 
+    /// The run of the window resumed from (0 for none, or afresh).
+    pub fn window_epoch(&self) -> u64 {
+        self.window.epoch
+    }
+
     /// Everything recorded so far (refusals included).
     pub fn output(&self) -> PlannerOutput {
         PlannerOutput {
@@ -352,6 +357,8 @@ impl Planner {
             objective: parts.objective,
             optimum: parts.u.clone(),
             solve_time_us: parts.solve_us,
+            // The node's loop stamps the run it serves.
+            epoch: 0,
         };
         tracing::debug!(step = plan.step, status = ?status, "plan made");
         self.output.plans += 1;

@@ -92,6 +92,7 @@ async fn plan_after_resume(warmup: bool) -> (TransferPlan, Window, u64) {
         std::env::temp_dir().join(format!("amod-window-{}-{warmup}.json", std::process::id()));
     // The window a previous life of the node left: steps 7..=10 taken.
     let saved = Window {
+        epoch: common::epoch(),
         fleet: fleet.clone(),
         last_step: 10,
         past: data[100..104].to_vec(),
@@ -126,6 +127,7 @@ async fn plan_after_resume(warmup: bool) -> (TransferPlan, Window, u64) {
         other => panic!("the node did not come up: {other:?}"),
     }
     let report = |step: u64, region: u32, s: &Step| RegionReport {
+        epoch: common::epoch(),
         step,
         region,
         empty_vehicles: s.e[region as usize] as u32,
@@ -144,6 +146,7 @@ async fn plan_after_resume(warmup: bool) -> (TransferPlan, Window, u64) {
     }
     let next = &data[105..108];
     let forecast = DemandForecast {
+        epoch: common::epoch(),
         step: 12,
         regions: R as u32,
         horizon: 3,
@@ -152,6 +155,8 @@ async fn plan_after_resume(warmup: bool) -> (TransferPlan, Window, u64) {
     };
     let _ = amod_bus::put(&session, &keys.forecast(), &forecast).await;
     let tick = Tick {
+        epoch: common::epoch(),
+        last: false,
         seq: 220,
         sim_time_ms: 11 * 600_000,
         lower_due: true,
@@ -248,6 +253,7 @@ fn a_lost_forecast_gives_a_failed_plan_in_live_mode_only() {
             .collect()
     };
     let window = Window {
+        epoch: common::epoch(),
         fleet: "unit".into(),
         last_step: 10,
         past: data[100..104].to_vec(),
@@ -298,6 +304,7 @@ fn a_recorded_instance_reproduces_its_plan() {
         wall_clock: None,
     };
     let window = Window {
+        epoch: common::epoch(),
         fleet: "unit".into(),
         last_step: 10,
         past: data[100..104].to_vec(),
@@ -306,6 +313,7 @@ fn a_recorded_instance_reproduces_its_plan() {
     let mut planner = Planner::new(config, window, Rejections::default());
     let next = &data[105..108];
     planner.on_forecast(DemandForecast {
+        epoch: common::epoch(),
         step: 12,
         regions: R as u32,
         horizon: 3,

@@ -78,7 +78,7 @@ pub async fn run(
     let keys = Keys::new(&config.fleet)?;
     let rejections = Rejections::default();
     let mut node = LpNode::new(city.clone(), rejections.clone());
-    let mut run_ends = amod_bus::RunEnds::watch(&session, &keys).await?;
+    let mut runs = amod_bus::Runs::watch(&session, &keys).await?;
     let mut clock = amod_bus::Clock::new(
         &session,
         &keys.clock(),
@@ -91,48 +91,69 @@ pub async fn run(
     let mut requests: Subscription<RequestEvents> =
         Subscription::new(&session, &keys.requests(), rejections.clone()).await?;
     let targets = Publisher::new(&session, keys.lp_targets()).await?;
+    let mut reporter = amod_bus::RejectionReporter::new(
+        &session,
+        keys.rejections(Role::Lp, "0"),
+        rejections.clone(),
+    )
+    .await?;
     // Declared last: whoever sees the token can rely on the subscriptions.
     let _token = amod_bus::declare_alive(&session, keys.alive(Role::Lp, "0")).await?;
     tracing::info!("LP node up");
     loop {
-        // A message after the end of a run belongs to the next one: start
-        // afresh (docs/coverage.md, "Runs one after another").
-        macro_rules! next_run {
-            () => {
-                if run_ends.take_over() {
-                    tracing::info!("the fleet's run is over: serving the next one afresh");
-                    node = LpNode::new(city.clone(), rejections.clone());
+        // Only the run served is taken in hand; the first message of a new
+        // one starts the node afresh (docs/protocol.md, "Runs and epochs").
+        macro_rules! admit {
+            ($epoch:expr, $part:expr) => {
+                match runs.take($epoch) {
+                    Ok(true) => node = LpNode::new(city.clone(), rejections.clone()),
+                    Ok(false) => {}
+                    Err(refusal) => {
+                        node.reject(format!("{}: {}", $part, refusal.reason()));
+                        continue;
+                    }
                 }
             };
         }
+        let mut last = false;
         let outputs = tokio::select! {
-            _ = run_ends.next() => continue,
+            _ = runs.next() => continue,
             tick = clock.recv() => {
                 let Some(tick) = tick else { break };
-                next_run!();
-                node.on_tick(tick.message)
+                let tick = tick.message;
+                if !clock.is_own() {
+                    admit!(tick.epoch, "clock");
+                }
+                last = tick.last;
+                let outputs = node.on_tick(tick);
+                if last {
+                    runs.end();
+                }
+                outputs
             }
             snapshot = vehicles.recv() => {
                 let Some(snapshot) = snapshot else { break };
-                next_run!();
                 let key_region = keys.region_of(&snapshot.key);
                 if clock.refuses(snapshot.message.tick_seq) {
                     node.reject(format!("region/*/vehicles: {OFF_CLOCK}"));
                     continue;
                 }
+                admit!(snapshot.message.epoch, "region/*/vehicles");
                 node.on_snapshot(key_region, snapshot.message)
             }
             events = requests.recv() => {
                 let Some(events) = events else { break };
-                next_run!();
                 if clock.refuses(events.message.tick_seq) {
                     node.reject(format!("requests: {OFF_CLOCK}"));
                     continue;
                 }
+                admit!(events.message.epoch, "requests");
                 node.on_events(events.message)
             }
             _ = shutdown.wait() => break,
         };
+        // Before the answer to the last tick: the fleet then holds them.
+        reporter.publish(runs.epoch(), last).await;
         for batch in outputs {
             targets.put(&batch).await?;
         }

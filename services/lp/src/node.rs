@@ -120,7 +120,7 @@ impl LpNode {
                 slot.regions = regions;
                 slot.snapshots.entry(snapshot.region).or_insert(snapshot);
             }
-            Err(refused) => self.refused("vehicles", refused),
+            Err(refused) => self.refused("region/*/vehicles", refused),
         }
         self.drain()
     }
@@ -261,6 +261,8 @@ impl LpNode {
             tick_seq: seq,
             region: 0,
             targets,
+            // The snapshots' run (all of one tick, so of one run).
+            epoch: snapshots.values().next().map_or(0, |s| s.epoch),
         }
     }
 }

@@ -20,6 +20,8 @@ fn city() -> Arc<City> {
 
 fn tick(seq: u64, lockstep: bool, warmup: bool) -> Tick {
     Tick {
+        epoch: EPOCH,
+        last: false,
         seq,
         sim_time_ms: seq * 30_000,
         lower_due: true,
@@ -53,6 +55,7 @@ fn vehicle(city: &City, id: u32, at: u32) -> (u32, VehicleState) {
 fn snapshots(city: &City, seq: u64, vehicles: &[(u32, VehicleState)]) -> Vec<RegionVehicles> {
     (0..city.partition.count() as u32)
         .map(|region| RegionVehicles {
+            epoch: EPOCH,
             tick_seq: seq,
             region,
             vehicles: vehicles
@@ -66,6 +69,7 @@ fn snapshots(city: &City, seq: u64, vehicles: &[(u32, VehicleState)]) -> Vec<Reg
 
 fn issued(city: &City, seq: u64, id: u64, origin: u32) -> RequestEvents {
     RequestEvents {
+        epoch: EPOCH,
         tick_seq: seq,
         events: vec![RequestEvent {
             request_id: id,
@@ -132,6 +136,7 @@ fn warm_up_ticks_are_not_answered_but_their_requests_count() {
     assert!(out.is_empty(), "warm-up: silent");
     assert_eq!(node.pending(), 1);
     let none = RequestEvents {
+        epoch: EPOCH,
         tick_seq: 2,
         events: Vec::new(),
     };
@@ -147,6 +152,7 @@ fn stale_and_mismatched_messages_are_counted() {
     let mut node = LpNode::new(city.clone(), Rejections::default());
     let vehicles = [vehicle(&city, 1, 10)];
     let empty = |seq| RequestEvents {
+        epoch: EPOCH,
         tick_seq: seq,
         events: Vec::new(),
     };
@@ -175,6 +181,7 @@ fn lockstep_waits_for_a_partial_tick_and_live_gives_it_up_keeping_its_requests()
         node.on_events(issued(&city, 1, 5, 30));
         node.on_tick(tick(1, !live, false));
         let none = RequestEvents {
+            epoch: EPOCH,
             tick_seq: 2,
             events: Vec::new(),
         };
@@ -193,3 +200,6 @@ fn lockstep_waits_for_a_partial_tick_and_live_gives_it_up_keeping_its_requests()
         }
     }
 }
+
+/// The run epoch of the messages made here.
+pub const EPOCH: u64 = 1_800_000_000_000_000;

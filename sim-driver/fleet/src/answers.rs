@@ -9,7 +9,7 @@ use amod_bus::Shutdown;
 use amod_proto::v1;
 use amod_sim_core::Simulator;
 
-use crate::bus::Bus;
+use crate::bus::{Bus, of_this_run};
 use crate::wire::{self, Command};
 use crate::{Degraded, FleetError, FleetStats};
 
@@ -110,6 +110,14 @@ pub(crate) async fn await_regions(
             continue;
         };
         let batch = received.message;
+        if !bus.of_this_run(&batch, || format!("region/{region}/targets")) {
+            continue;
+        }
+        if batch.tick_seq > tick.seq {
+            bus.rejections
+                .count(format!("region/{region}/targets: {NOT_ISSUED}"));
+            continue;
+        }
         if batch.tick_seq != tick.seq || !expected.contains(&region) {
             stats.stale_messages += 1;
             continue;
@@ -204,6 +212,11 @@ fn track_live_silence(
 /// others, so it is heard again at once).
 const DOWN_GRACE: Duration = Duration::from_millis(20);
 
+/// The reason counted for a batch answering a tick the fleet has not issued
+/// (forged, or of another run): taken, it would make every real batch after
+/// it look stale.
+const NOT_ISSUED: &str = "for a tick not issued yet";
+
 /// Live mode: applies every region batch that came since the last tick,
 /// the newest of each expected region once (older or repeated ones are
 /// stale); `applied` says whether targets are applied at this tick at all.
@@ -222,14 +235,16 @@ pub(crate) fn take_live_regions(
             continue;
         };
         let batch = received.message;
+        if !bus.of_this_run(&batch, || format!("region/{region}/targets")) {
+            continue;
+        }
         // The fleet issues the ticks: a batch for one it has not issued is
         // forged or from another run, and taken it would make every real
         // batch after it look stale. One tick of slack: nodes on their own
         // clocks may tick a moment before the fleet does.
         if batch.tick_seq > tick.seq.saturating_add(1) {
-            bus.rejections.count(format!(
-                "region/{region}/targets: for a tick not issued yet"
-            ));
+            bus.rejections
+                .count(format!("region/{region}/targets: {NOT_ISSUED}"));
             continue;
         }
         // Answers to ticks before control, or to warm-up ticks from nodes
@@ -301,6 +316,11 @@ pub(crate) async fn lp_answer(
                         key: bus.keys.lp_targets(),
                     });
                 };
+                if !of_this_run(&bus.rejections, bus.epoch, &received.message, || {
+                    "lp/targets".into()
+                }) {
+                    continue;
+                }
                 if received.message.tick_seq != tick.seq {
                     stats.stale_messages += 1;
                     continue;
@@ -313,6 +333,11 @@ pub(crate) async fn lp_answer(
         }
         None => {
             while let Some(received) = lp_targets.try_recv() {
+                if !of_this_run(&bus.rejections, bus.epoch, &received.message, || {
+                    "lp/targets".into()
+                }) {
+                    continue;
+                }
                 if received.message.tick_seq < bus.first_window {
                     continue;
                 }

@@ -1,6 +1,8 @@
 //! The fleet's publishers and subscriptions.
 
-use amod_bus::{BusError, Publisher, Rejections, Session, Subscription};
+use std::collections::BTreeMap;
+
+use amod_bus::{BusError, Publisher, Rejections, RunRefusal, Session, Subscription};
 use amod_proto::Keys;
 use amod_proto::v1::{self, TargetBatch};
 use amod_sim_core::Simulator;
@@ -20,20 +22,102 @@ pub(crate) struct Bus {
     /// reads would only hold what peers send to it.
     pub lp_targets: Option<Subscription<TargetBatch>>,
     pub rejections: Rejections,
+    /// The nodes' own refusal counts (`rejections/<role>/<id>`).
+    remote: Subscription<v1::RejectionCounts>,
+    /// The latest counts of each node of this run, by report role.
+    pub remote_counts: BTreeMap<String, BTreeMap<String, u64>>,
     /// Live mode: the first tick under control; answers to earlier ticks
     /// trail in and are ignored without counting (their number depends on
     /// timing, not on the run). Lockstep waits for every tick instead.
     pub first_controlled: u64,
     /// Live mode: the first tick of the policy under test (after the warm-up).
     pub first_window: u64,
+    /// The run's epoch, on every message the fleet publishes; answers of
+    /// another run are refused.
+    pub epoch: u64,
+}
+
+/// Nodes whose refusal counts the fleet keeps at most (a deployment has
+/// one per region, DeePC, LP and their warm-up stand-ins).
+pub(crate) const MAX_REPORTING_NODES: usize = 2 * amod_proto::validate::MAX_REGIONS as usize + 8;
+
+/// The role in the run's report of node `id` of key role `role`.
+fn report_role(role: &str, id: &str) -> String {
+    let (id, warmup) = match id.strip_suffix("-warmup") {
+        Some(id) => (id, " (warm-up)"),
+        None if id == "warmup" => ("0", " (warm-up)"),
+        None => (id, ""),
+    };
+    let base = match role {
+        "coverage" => format!("region/{id}"),
+        "deepc" | "lp" if id == "0" => role.to_owned(),
+        other => format!("{other}/{id}"),
+    };
+    format!("{base}{warmup}")
+}
+
+/// Whether `batch` answers the run of `epoch`; if not, it is refused and
+/// counted under `part` (a batch of another run, or forged).
+pub(crate) fn of_this_run(
+    rejections: &Rejections,
+    epoch: u64,
+    batch: &TargetBatch,
+    part: impl FnOnce() -> String,
+) -> bool {
+    if batch.epoch == epoch {
+        return true;
+    }
+    rejections.count(format!("{}: {}", part(), RunRefusal::OtherRun.reason()));
+    false
 }
 
 impl Bus {
+    /// Takes in the refusal counts the nodes told since the last call: the
+    /// latest of each node of this run, under its role in the report
+    /// (`region/<r>`, `deepc`, `lp`, with ` (warm-up)` for stand-ins).
+    /// At most [`MAX_REPORTING_NODES`] nodes are heard.
+    pub fn take_remote_counts(&mut self) {
+        while let Some(received) = self.remote.try_recv() {
+            let Some((role, id)) = self.keys.rejections_of(&received.key) else {
+                self.rejections.count("rejections: on an unexpected key");
+                continue;
+            };
+            let counts = received.message;
+            if counts.epoch != self.epoch {
+                self.rejections
+                    .count(format!("rejections: {}", RunRefusal::OtherRun.reason()));
+                continue;
+            }
+            let role = report_role(role, id);
+            if !self.remote_counts.contains_key(&role)
+                && self.remote_counts.len() >= MAX_REPORTING_NODES
+            {
+                self.rejections
+                    .count("rejections: too many reporting nodes");
+                continue;
+            }
+            self.remote_counts.insert(
+                role,
+                counts
+                    .counts
+                    .into_iter()
+                    .map(|c| (c.reason, c.count))
+                    .collect(),
+            );
+        }
+    }
+
+    /// Whether `batch` answers this run (see [`of_this_run`]).
+    pub fn of_this_run(&self, batch: &TargetBatch, part: impl FnOnce() -> String) -> bool {
+        of_this_run(&self.rejections, self.epoch, batch, part)
+    }
+
     /// Declares everything for a city of `regions` regions (the LP node's
-    /// targets only with `expect_lp`).
+    /// targets only with `expect_lp`), for the run of `epoch`.
     pub async fn new(
         session: &Session,
         keys: Keys,
+        epoch: u64,
         regions: usize,
         forecast_mode: Forecast,
         expect_lp: bool,
@@ -56,10 +140,13 @@ impl Bus {
             } else {
                 None
             },
+            remote: Subscription::new(session, &keys.all_rejections(), rejections.clone()).await?,
+            remote_counts: BTreeMap::new(),
             rejections,
             keys,
             first_controlled: u64::MAX,
             first_window: u64::MAX,
+            epoch,
         })
     }
 
@@ -71,13 +158,11 @@ impl Bus {
         tick: &v1::Tick,
         with_clock: bool,
     ) -> Result<(), BusError> {
-        for (snapshot, publisher) in wire::snapshots(sim, tick.seq).iter().zip(&self.regions) {
+        for (snapshot, publisher) in wire::snapshots(sim, tick).iter().zip(&self.regions) {
             publisher.put(snapshot).await?;
         }
         sim.clear_newly_empty();
-        self.requests
-            .put(&wire::request_events(sim, tick.seq))
-            .await?;
+        self.requests.put(&wire::request_events(sim, tick)).await?;
         if !with_clock {
             // A real fleet publishes neither.
             return Ok(());
@@ -87,8 +172,28 @@ impl Bus {
             // the tick, so the planner holds it when reports arrive.
             let first = tick.upper_step + 1;
             let forecast = forecast::forecast(sim, self.forecast_mode, first, tick.run_seed);
-            self.forecast.put(&forecast).await?;
+            self.forecast
+                .put(&v1::DemandForecast {
+                    epoch: tick.epoch,
+                    ..forecast
+                })
+                .await?;
         }
         self.clock.put(tick).await
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::report_role;
+
+    #[test]
+    fn node_keys_name_their_role_in_the_report() {
+        assert_eq!(report_role("coverage", "3"), "region/3");
+        assert_eq!(report_role("coverage", "3-warmup"), "region/3 (warm-up)");
+        assert_eq!(report_role("deepc", "0"), "deepc");
+        assert_eq!(report_role("deepc", "warmup"), "deepc (warm-up)");
+        assert_eq!(report_role("lp", "0"), "lp");
+        assert_eq!(report_role("forecaster", "x"), "forecaster/x");
     }
 }

@@ -188,6 +188,16 @@ pub enum FleetError {
         /// How long the fleet waited.
         timeout: Duration,
     },
+    /// Another fleet's run under the same name did not end in time.
+    #[error(
+        "another fleet is running under this name: its liveliness token {tokens:?} is still there after {timeout:?} (give each fleet its own --fleet name)"
+    )]
+    AnotherFleet {
+        /// The other fleets' tokens.
+        tokens: Vec<String>,
+        /// How long the fleet waited.
+        timeout: Duration,
+    },
     /// The expected region nodes repeat or name regions the city lacks.
     #[error("expected region nodes {0:?} repeat or name regions the city does not have")]
     BadExpectation(Vec<u32>),
@@ -231,6 +241,9 @@ pub struct FleetStats {
     pub ticks: u64,
     /// Refused messages by reason.
     pub rejected: BTreeMap<String, u64>,
+    /// What the nodes told they refused in this run, by role in the report
+    /// (`region/<r>`, `deepc`, `lp`), then by reason.
+    pub remote_rejections: BTreeMap<String, BTreeMap<String, u64>>,
     /// Valid messages that came too late or for another tick.
     pub stale_messages: u64,
     /// Commands for vehicles that were no longer empty.

@@ -40,6 +40,8 @@ fn forecast_from_cells(sim: &Simulator, first: u64, cells: &[f64]) -> v1::Demand
         horizon: n as u32,
         requests_from: from,
         requests_to: to,
+        // Of no run yet: the fleet's bus stamps the run's epoch.
+        epoch: 0,
     }
 }
 

@@ -65,15 +65,22 @@ pub async fn run(
     {
         return Err(FleetError::BadExpectation(config.expected_regions.clone()));
     }
+    let epoch = amod_bus::new_epoch();
     let bus = Bus::new(
         session,
         keys.clone(),
+        epoch,
         regions,
         config.forecast,
         config.expect_lp,
     )
     .await?;
-    let _token = amod_bus::declare_alive(session, keys.alive(Role::Fleet, "sim")).await?;
+    // One token per run: a run still alive under this name (or one killed
+    // less than a liveliness lease ago) is waited for, since the nodes
+    // serve it until then.
+    let own_token = keys.alive(Role::Fleet, &format!("sim-{epoch}"));
+    let _token = amod_bus::declare_alive(session, own_token.clone()).await?;
+    startup::wait_for_other_fleets(session, &keys, &own_token, config, &mut shutdown).await?;
     startup::wait_for_nodes(session, &keys, config, regions, &mut shutdown).await?;
     let city = sim.city().clone();
     let scenario = &city.scenario;
@@ -91,8 +98,8 @@ pub async fn run(
         ));
     }
     let numbering = match &wall_clock {
-        Some(clock) => Numbering::of_wall_clock(clock, &mut shutdown).await?,
-        None => Numbering::own(ticks_per_upper),
+        Some(clock) => Numbering::of_wall_clock(clock, epoch, &mut shutdown).await?,
+        None => Numbering::own(ticks_per_upper, epoch),
     };
     let mut fleet = FleetLoop {
         tick_s: scenario.lower.step_s,
@@ -157,7 +164,11 @@ impl FleetLoop<'_> {
         let config = self.config;
         let controlled = self.sim.time_s() >= config.control_from_s - 1e-9;
         let warmup = config.collection_warmup && !controlled;
-        let tick = self.numbering.tick(n, self.sim.time_s(), config, warmup);
+        // The last tick: the next one would be at or after the end.
+        let last = self.sim_start + n as f64 * self.tick_s >= config.end_s - 1e-9;
+        let tick = self
+            .numbering
+            .tick(n, self.sim.time_s(), config, warmup, last);
         let bus_start = Instant::now();
         self.publish(&tick).await?;
         let applied = controlled || warmup;
@@ -173,6 +184,7 @@ impl FleetLoop<'_> {
         if config.expect_lp && !warmup {
             self.lp_answer(&tick, controlled, shutdown).await?;
         }
+        self.bus.take_remote_counts();
         self.stats.bus += bus_start.elapsed();
         self.stats.ticks += 1;
         Ok(())
@@ -307,6 +319,8 @@ impl FleetLoop<'_> {
         if !self.warmup_done {
             self.stats.warmup = self.started.elapsed();
         }
+        self.bus.take_remote_counts();
+        self.stats.remote_rejections = std::mem::take(&mut self.bus.remote_counts);
         self.stats.rejected = self.bus.rejections.snapshot();
         self.stats.wall = self.started.elapsed();
         self.stats

@@ -37,6 +37,40 @@ async fn wait_for(
     }
 }
 
+/// Waits until no other fleet's run is alive under the fleet's name: the
+/// nodes serve the run they serve until it is over, so a fleet started
+/// just after another was killed waits for that one's token to go (one
+/// liveliness lease) and is then controlled from its first tick.
+pub(crate) async fn wait_for_other_fleets(
+    session: &Session,
+    keys: &Keys,
+    own_token: &str,
+    config: &FleetConfig,
+    shutdown: &mut Shutdown,
+) -> Result<(), FleetError> {
+    let timeout = config
+        .startup_timeout
+        .max(amod_bus::RUN_SILENCE + Duration::from_secs(5));
+    let alone = |alive: &[String]| alive.iter().all(|token| token == own_token);
+    let pattern = keys.all_alive(Role::Fleet);
+    let alive = amod_bus::alive_now(session, &pattern).await?;
+    if alone(&alive) {
+        return Ok(());
+    }
+    tracing::warn!(
+        tokens = ?alive,
+        "another fleet's run is alive under this name: waiting for it to end"
+    );
+    let others = wait_for(session, &pattern, timeout, shutdown, alone).await?;
+    match others {
+        None => Ok(()),
+        Some(alive) => Err(FleetError::AnotherFleet {
+            tokens: alive.into_iter().filter(|t| t != own_token).collect(),
+            timeout,
+        }),
+    }
+}
+
 /// Waits until every node the run needs has declared its liveliness token:
 /// the upper layer, the LP node, the expected region nodes (every region
 /// with a collection warm-up).
@@ -107,15 +141,18 @@ pub(crate) struct Numbering {
     pub ticks_per_upper: u64,
     /// The wire number of the run's upper step 0.
     pub upper_base: u64,
+    /// The run's epoch, on every tick.
+    pub epoch: u64,
 }
 
 impl Numbering {
     /// The fleet's own numbering (with its clock on the wire): from 1.
-    pub fn own(ticks_per_upper: u64) -> Self {
+    pub fn own(ticks_per_upper: u64, epoch: u64) -> Self {
         Self {
             base: 0,
             ticks_per_upper,
             upper_base: 0,
+            epoch,
         }
     }
 
@@ -123,6 +160,7 @@ impl Numbering {
     /// waits for that clock's next upper-step boundary, the run's first tick.
     pub async fn of_wall_clock(
         clock: &WallClock,
+        epoch: u64,
         shutdown: &mut Shutdown,
     ) -> Result<Self, FleetError> {
         let per_upper = clock.ticks_per_upper();
@@ -140,11 +178,20 @@ impl Numbering {
             base: start - 1,
             ticks_per_upper: per_upper,
             upper_base: start / per_upper,
+            epoch,
         })
     }
 
-    /// The `n`-th tick of the run (from 1), at simulated time `sim_time_s`.
-    pub fn tick(&self, n: u64, sim_time_s: f64, config: &FleetConfig, warmup: bool) -> v1::Tick {
+    /// The `n`-th tick of the run (from 1), at simulated time `sim_time_s`;
+    /// `last` for the run's last tick.
+    pub fn tick(
+        &self,
+        n: u64,
+        sim_time_s: f64,
+        config: &FleetConfig,
+        warmup: bool,
+        last: bool,
+    ) -> v1::Tick {
         let k = n - 1;
         let upper_due = k > 0 && k.is_multiple_of(self.ticks_per_upper);
         v1::Tick {
@@ -160,6 +207,8 @@ impl Numbering {
             run_seed: config.seed,
             lockstep: matches!(config.mode, crate::ClockMode::Lockstep { .. }),
             warmup,
+            epoch: self.epoch,
+            last,
         }
     }
 }

@@ -53,15 +53,16 @@ pub fn millis(seconds: f64) -> u64 {
     (seconds * 1000.0).round().max(0.0) as u64
 }
 
-/// The snapshots of every region at this instant.
-pub fn snapshots(sim: &Simulator, tick_seq: u64) -> Vec<v1::RegionVehicles> {
+/// The snapshots of every region at this instant, for `tick`.
+pub fn snapshots(sim: &Simulator, tick: &v1::Tick) -> Vec<v1::RegionVehicles> {
     let city = sim.city();
     let osm = |node: u32| city.network.node(node).osm_id;
     let mut out: Vec<v1::RegionVehicles> = (0..city.partition.count() as u32)
         .map(|region| v1::RegionVehicles {
-            tick_seq,
+            tick_seq: tick.seq,
             region,
             vehicles: Vec::new(),
+            epoch: tick.epoch,
         })
         .collect();
     for (i, v) in sim.vehicles().iter().enumerate() {
@@ -83,13 +84,15 @@ pub fn snapshots(sim: &Simulator, tick_seq: u64) -> Vec<v1::RegionVehicles> {
     out
 }
 
-/// The request events since the last call (drained from the simulator).
-pub fn request_events(sim: &mut Simulator, tick_seq: u64) -> v1::RequestEvents {
+/// The request events since the last call (drained from the simulator),
+/// for `tick`.
+pub fn request_events(sim: &mut Simulator, tick: &v1::Tick) -> v1::RequestEvents {
     let events = sim.drain_events();
     let city = sim.city();
     let osm = |node: u32| city.network.node(node).osm_id;
     v1::RequestEvents {
-        tick_seq,
+        tick_seq: tick.seq,
+        epoch: tick.epoch,
         events: events
             .into_iter()
             .map(|e| {

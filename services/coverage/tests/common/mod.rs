@@ -21,6 +21,8 @@ pub fn city() -> Arc<City> {
 /// `upper_step` when that is not 0.
 pub fn tick(seq: u64, upper_step: u64, lockstep: bool) -> Tick {
     Tick {
+        epoch: epoch(),
+        last: false,
         seq,
         sim_time_ms: seq * 30_000,
         lower_due: true,
@@ -45,6 +47,7 @@ pub fn plan(step: u64, regions: usize, count: f64, theta01: f64) -> TransferPlan
     ratios[0] = 1.0 - theta01;
     ratios[1] = theta01;
     TransferPlan {
+        epoch: epoch(),
         step,
         regions: regions as u32,
         transfers,
@@ -67,4 +70,11 @@ pub fn config(fleet: String, expect_plan: bool) -> NodeConfig {
         warmup_only: false,
         wall_clock: None,
     }
+}
+
+/// The run epoch of the messages made here: one run, started now (a node
+/// takes no run started long ago).
+pub fn epoch() -> u64 {
+    static EPOCH: std::sync::OnceLock<u64> = std::sync::OnceLock::new();
+    *EPOCH.get_or_init(amod_bus::new_epoch)
 }
