@@ -1,27 +1,34 @@
-# syntax=docker/dockerfile:1
 # One image with every amod binary: amod-sim (the fleet simulator and the
-# experiment runner), amod-coverage, amod-deepc and amod-lp, plus the
-# scenario files. Build from the repository root:
+# experiment runner), amod-coverage, amod-deepc, amod-lp and amod-router
+# (the deployment's Zenoh router), plus the scenario files. Build from the
+# repository root:
 #
 #   docker build -f deploy/Dockerfile -t amod .
 #
 # (compose.yaml does this.) Nothing needs a system protoc: the .proto files
-# are compiled by a pure-Rust build dependency.
+# are compiled by a pure-Rust build dependency. Plain Dockerfile syntax, no
+# BuildKit-only features, so that Docker 20.10's classic builder (Debian
+# bookworm's docker.io) builds it too. The base images are arguments:
+#
+#   docker build --build-arg RUST_IMAGE=… --build-arg RUNTIME_IMAGE=… …
+#
+# deploy/smoke.sh does not use this file: on a machine that cannot pull
+# images it puts host-built binaries on a local base (Dockerfile.local).
 
-FROM rust:1.95-bookworm AS build
+ARG RUST_IMAGE=rust:1.95-bookworm
+ARG RUNTIME_IMAGE=debian:bookworm-slim
+
+FROM ${RUST_IMAGE} AS build
 WORKDIR /src
 COPY . .
-# The registry and the target folder are BuildKit caches: a change to the
-# sources rebuilds only what it touches, not zenoh and the rest.
-RUN --mount=type=cache,target=/usr/local/cargo/registry \
-    --mount=type=cache,target=/src/target \
-    cargo build --release --locked \
-        -p sim-driver -p amod-coverage -p amod-deepc -p amod-lp \
+RUN cargo build --release --locked \
+        -p sim-driver -p amod-coverage -p amod-deepc -p amod-lp -p amod-router \
     && mkdir /out \
-    && cp target/release/amod-sim target/release/amod-coverage \
-          target/release/amod-deepc target/release/amod-lp /out/
+    && cd target/release \
+    && cp amod-sim amod-coverage amod-deepc amod-lp amod-router /out/ \
+    && strip /out/*
 
-FROM debian:bookworm-slim
+FROM ${RUNTIME_IMAGE}
 COPY --from=build /out/ /usr/local/bin/
 COPY scenarios /amod/scenarios
 WORKDIR /amod

@@ -1,7 +1,10 @@
 # amod as separate services: the full hierarchy (policy upper+lower) with
-# every node in a container of its own, all clients of one Zenoh router.
+# every node in a container of its own, all clients of one Zenoh router that
+# authenticates them (user and password) and lets each role publish only its
+# own keys (deploy/README.md, "What the deployment protects against").
 #
-#   docker compose -f deploy/compose.yaml up --build --exit-code-from fleet fleet
+#   deploy/credentials.sh          # once: deploy/secrets/, never committed
+#   docker compose -p amod -f deploy/compose.yaml up --build --exit-code-from fleet fleet
 #
 # (Naming `fleet` last starts it with everything it depends on but attaches
 # only to it, so the one-shot `collect` finishing does not stop the stack.)
@@ -14,11 +17,11 @@
 #   AMOD_DATA       host directory of the real data, mounted at /data
 #                   (./data; a relative path is taken from this file's
 #                   directory; only scenarios with data files need it)
-# See deploy/README.md. tests/tests/deploy.rs runs these very commands as
-# local processes around an in-process router, so keep the commands in the
-# list form.
-
-name: amod
+#   AMOD_SECRETS    host directory of the credentials (./secrets)
+# No top-level `name:` (Compose 1.29, Debian's, refuses it): give the project
+# name with -p. compose.host.yaml puts every container on the host's network
+# (deploy/smoke.sh uses it). tests/tests/deploy.rs runs these very commands
+# as local processes, so keep the commands in the list form.
 
 x-amod: &amod
   image: amod:latest
@@ -27,6 +30,7 @@ x-amod: &amod
     dockerfile: deploy/Dockerfile
   volumes:
     - ./zenoh:/etc/amod:ro
+    - ${AMOD_SECRETS:-./secrets}:/run/amod/secrets:ro
     - ${AMOD_DATA:-./data}:/data:ro
     - amod-state:/var/lib/amod
   environment:
@@ -37,24 +41,36 @@ x-amod: &amod
 
 services:
   router:
-    # The Zenoh router; its version matches the zenoh crate amod is built with.
-    image: eclipse/zenoh:1.10.2
-    command: ["-c", "/etc/zenoh/router.json5"]
+    # amod-router: a router session of the zenoh crate amod is built with,
+    # reading the same JSON5 as zenohd (deploy/README.md says why not zenohd).
+    image: amod:latest
+    build:
+      context: ..
+      dockerfile: deploy/Dockerfile
+    restart: on-failure
+    command: ["amod-router", "--config", "/etc/amod/router.json5"]
     volumes:
-      - ./zenoh:/etc/zenoh:ro
-    # On the host's loopback only: the router takes any client, unauthenticated.
-    ports:
-      - "127.0.0.1:7447:7447"
+      - ./zenoh:/etc/amod:ro
+      - ${AMOD_SECRETS:-./secrets}:/run/amod/secrets:ro
+    environment:
+      RUST_LOG: info
+    # No port published (Compose 1.29 cannot drop one in an override): to
+    # reach the router from the host, add compose.host.yaml, which puts
+    # every container on the host's network with the router on
+    # tcp/127.0.0.1:7447.
 
   collect:
     <<: *amod
     # Its default seed is the one `amod-sim run` collects its own (cached)
-    # data with, so this deployment reproduces the one-process run.
+    # data with, so this deployment reproduces the one-process run. It runs
+    # the fleet embedded: no Zenoh, no credentials.
     command: ["amod-sim", "collect", "--scenario", "${AMOD_SCENARIO:-scenarios/builtin.toml}", "--out", "/var/lib/amod/collected.json"]
 
   deepc:
     <<: *amod
-    command: ["amod-deepc", "--scenario", "${AMOD_SCENARIO:-scenarios/builtin.toml}", "--data", "/var/lib/amod/collected.json", "--fleet", "${AMOD_FLEET:-default}", "--config", "/etc/amod/client.json5"]
+    restart: on-failure
+    # --window: a restarted node resumes the run's rolling window.
+    command: ["amod-deepc", "--scenario", "${AMOD_SCENARIO:-scenarios/builtin.toml}", "--data", "/var/lib/amod/collected.json", "--window", "/var/lib/amod/deepc-window.json", "--fleet", "${AMOD_FLEET:-default}", "--config", "/etc/amod/client.json5", "--zenoh-user", "deepc", "--zenoh-password-file", "/run/amod/secrets/deepc.password"]
     depends_on:
       router:
         condition: service_started
@@ -63,28 +79,33 @@ services:
 
   region-0:
     <<: *amod
-    command: ["amod-coverage", "--scenario", "${AMOD_SCENARIO:-scenarios/builtin.toml}", "--region", "0", "--expect-plan", "--fleet", "${AMOD_FLEET:-default}", "--config", "/etc/amod/client.json5"]
+    restart: on-failure
+    command: ["amod-coverage", "--scenario", "${AMOD_SCENARIO:-scenarios/builtin.toml}", "--region", "0", "--expect-plan", "--fleet", "${AMOD_FLEET:-default}", "--config", "/etc/amod/client.json5", "--zenoh-user", "region-0", "--zenoh-password-file", "/run/amod/secrets/region-0.password"]
 
   region-1:
     <<: *amod
-    command: ["amod-coverage", "--scenario", "${AMOD_SCENARIO:-scenarios/builtin.toml}", "--region", "1", "--expect-plan", "--fleet", "${AMOD_FLEET:-default}", "--config", "/etc/amod/client.json5"]
+    restart: on-failure
+    command: ["amod-coverage", "--scenario", "${AMOD_SCENARIO:-scenarios/builtin.toml}", "--region", "1", "--expect-plan", "--fleet", "${AMOD_FLEET:-default}", "--config", "/etc/amod/client.json5", "--zenoh-user", "region-1", "--zenoh-password-file", "/run/amod/secrets/region-1.password"]
 
   region-2:
     <<: *amod
-    command: ["amod-coverage", "--scenario", "${AMOD_SCENARIO:-scenarios/builtin.toml}", "--region", "2", "--expect-plan", "--fleet", "${AMOD_FLEET:-default}", "--config", "/etc/amod/client.json5"]
+    restart: on-failure
+    command: ["amod-coverage", "--scenario", "${AMOD_SCENARIO:-scenarios/builtin.toml}", "--region", "2", "--expect-plan", "--fleet", "${AMOD_FLEET:-default}", "--config", "/etc/amod/client.json5", "--zenoh-user", "region-2", "--zenoh-password-file", "/run/amod/secrets/region-2.password"]
 
   region-3:
     <<: *amod
-    command: ["amod-coverage", "--scenario", "${AMOD_SCENARIO:-scenarios/builtin.toml}", "--region", "3", "--expect-plan", "--fleet", "${AMOD_FLEET:-default}", "--config", "/etc/amod/client.json5"]
+    restart: on-failure
+    command: ["amod-coverage", "--scenario", "${AMOD_SCENARIO:-scenarios/builtin.toml}", "--region", "3", "--expect-plan", "--fleet", "${AMOD_FLEET:-default}", "--config", "/etc/amod/client.json5", "--zenoh-user", "region-3", "--zenoh-password-file", "/run/amod/secrets/region-3.password"]
 
   region-4:
     <<: *amod
-    command: ["amod-coverage", "--scenario", "${AMOD_SCENARIO:-scenarios/builtin.toml}", "--region", "4", "--expect-plan", "--fleet", "${AMOD_FLEET:-default}", "--config", "/etc/amod/client.json5"]
+    restart: on-failure
+    command: ["amod-coverage", "--scenario", "${AMOD_SCENARIO:-scenarios/builtin.toml}", "--region", "4", "--expect-plan", "--fleet", "${AMOD_FLEET:-default}", "--config", "/etc/amod/client.json5", "--zenoh-user", "region-4", "--zenoh-password-file", "/run/amod/secrets/region-4.password"]
 
   fleet:
     <<: *amod
     # Waits up to --startup-timeout for the six nodes' liveliness tokens.
-    command: ["amod-sim", "run", "--scenario", "${AMOD_SCENARIO:-scenarios/builtin.toml}", "--policy", "upper+lower", "--seed", "${AMOD_SEED:-1}", "--fleet", "${AMOD_FLEET:-default}", "--startup-timeout", "120", "--answer-timeout", "60", "--json", "--config", "/etc/amod/client.json5"]
+    command: ["amod-sim", "run", "--scenario", "${AMOD_SCENARIO:-scenarios/builtin.toml}", "--policy", "upper+lower", "--seed", "${AMOD_SEED:-1}", "--fleet", "${AMOD_FLEET:-default}", "--startup-timeout", "120", "--answer-timeout", "30", "--json", "--config", "/etc/amod/client.json5", "--zenoh-user", "fleet", "--zenoh-password-file", "/run/amod/secrets/fleet.password"]
     depends_on:
       router:
         condition: service_started

@@ -1,10 +1,13 @@
 //! `deploy/compose.yaml` without Docker: its services' very commands, run as
-//! local processes around a Zenoh router opened here from
-//! `deploy/zenoh/router.json5`, every process a client of it through
-//! `deploy/zenoh/client.json5`. Container paths are mapped to the host
-//! through each service's volumes; the compose variables choose a short
-//! scenario and a fleet name of this test's own. The run must give the
-//! metrics of the same run with every node embedded.
+//! local processes, every process a client of the router service's own
+//! command (`amod-router` with `deploy/zenoh/router.json5`, which
+//! authenticates every client and enforces the access rules) through
+//! `deploy/zenoh/client.json5`, with credentials made by
+//! `deploy/credentials.sh`. Container paths are mapped to the host through
+//! each service's volumes; the compose variables choose a short scenario,
+//! the credentials' folder and a fleet name of this test's own. The run must
+//! give the metrics of the same run with every node embedded.
+//! (`deploy/smoke.sh` runs the same file in Docker.)
 //!
 //! The binaries are the workspace's (`cargo test --workspace` builds them
 //! all before any test runs); after `cargo test -p amod-tests` alone they
@@ -174,22 +177,43 @@ impl Drop for Scratch {
     }
 }
 
-/// Where `docker compose` is installed: whether it accepts the file.
+/// Where Compose is installed (`docker compose`, or Debian's Python
+/// `docker-compose` 1.29, whose stricter schema matters): whether it accepts
+/// the file, alone and with the host-network override.
 fn docker_compose_accepts() -> Option<bool> {
-    let version = Command::new("docker")
+    let plugin = Command::new("docker")
         .args(["compose", "version"])
         .output()
-        .ok()?;
-    if !version.status.success() {
+        .is_ok_and(|o| o.status.success());
+    let standalone = !plugin
+        && Command::new("docker-compose")
+            .arg("version")
+            .output()
+            .is_ok_and(|o| o.status.success());
+    if !plugin && !standalone {
         return None;
     }
-    let config = Command::new("docker")
-        .args(["compose", "-f"])
-        .arg(workspace_file("deploy/compose.yaml"))
-        .args(["config", "--quiet"])
-        .status()
-        .ok()?;
-    Some(config.success())
+    let accepts = |files: &[&str]| {
+        let mut command = if plugin {
+            let mut c = Command::new("docker");
+            c.arg("compose");
+            c
+        } else {
+            Command::new("docker-compose")
+        };
+        for file in files {
+            command.arg("-f").arg(workspace_file(file));
+        }
+        command
+            .env("AMOD_ZENOH_CONFIG", workspace_file("deploy/zenoh"))
+            .args(["config", "--quiet"])
+            .status()
+            .is_ok_and(|s| s.success())
+    };
+    Some(
+        accepts(&["deploy/compose.yaml"])
+            && accepts(&["deploy/compose.yaml", "deploy/compose.host.yaml"]),
+    )
 }
 
 /// Stops the processes when the test ends, whatever happens.
@@ -215,16 +239,6 @@ fn deterministic(mut json: serde_json::Value) -> serde_json::Value {
     json
 }
 
-fn zenoh_version_in_lockfile() -> String {
-    let lock =
-        std::fs::read_to_string(workspace_file("Cargo.lock")).unwrap_or_else(|e| panic!("{e}"));
-    lock.split("[[package]]")
-        .find(|p| p.contains("\nname = \"zenoh\"\n"))
-        .and_then(|p| p.lines().find_map(|l| l.strip_prefix("version = ")))
-        .map(|v| v.trim_matches('"').to_owned())
-        .unwrap_or_default()
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_compose_services_run_as_processes_give_the_embedded_metrics() {
     match docker_compose_accepts() {
@@ -236,7 +250,7 @@ async fn the_compose_services_run_as_processes_give_the_embedded_metrics() {
             use std::io::Write;
             let _ = writeln!(
                 std::io::stderr().lock(),
-                "SKIPPED part of the_compose_services_run_as_processes_give_the_embedded_metrics: no `docker compose` here, so `docker compose config` was not run"
+                "SKIPPED part of the_compose_services_run_as_processes_give_the_embedded_metrics: no Compose here, so `docker compose config` was not run"
             );
         }
     }
@@ -248,11 +262,20 @@ async fn the_compose_services_run_as_processes_give_the_embedded_metrics() {
     let scenario_path = scratch.join("short.toml");
     let scenario = short_scenario(&scenario_path);
     let fleet = format!("deploy-{}", std::process::id());
+    let secrets = scratch.join("secrets");
     let vars = HashMap::from([
         ("AMOD_SCENARIO", scenario_path.display().to_string()),
         ("AMOD_FLEET", fleet.clone()),
+        ("AMOD_SECRETS", secrets.display().to_string()),
     ]);
     let compose = services(&vars);
+    for (name, service) in &compose {
+        assert_eq!(
+            service.image.as_deref(),
+            Some("amod:latest"),
+            "{name}: every service runs the one amod image"
+        );
+    }
     // Named volumes are directories of the scratch folder.
     for (host, _) in compose.values().flat_map(|s| &s.volumes) {
         if !(host.starts_with('.') || host.starts_with('/'))
@@ -262,31 +285,52 @@ async fn the_compose_services_run_as_processes_give_the_embedded_metrics() {
         }
     }
 
-    // The router: the zenoh version amod is built with, its configuration
-    // file, opened here on a free loopback port instead of 7447.
+    // Credentials, as deploy/README.md makes them, in the folder that
+    // AMOD_SECRETS names.
+    let made = Command::new(workspace_file("deploy/credentials.sh"))
+        .arg(&secrets)
+        .arg(scenario.regions.count.to_string())
+        .stderr(Stdio::null())
+        .status();
+    assert!(
+        made.is_ok_and(|s| s.success()),
+        "deploy/credentials.sh failed"
+    );
+
+    // The router: its service's command, listening on a free loopback port
+    // instead of 7447 (--listen replaces the file's endpoints).
     let Some(router) = compose.get("router") else {
         return fail("no router service");
     };
     assert_eq!(
-        router.image.as_deref(),
-        Some(format!("eclipse/zenoh:{}", zenoh_version_in_lockfile()).as_str()),
-        "the router image must be the zenoh version of Cargo.lock"
+        router.command.first().map(String::as_str),
+        Some("amod-router"),
+        "the router service runs amod-router"
     );
-    let config_arg = match router.command.as_slice() {
-        [flag, file] if flag == "-c" => file.clone(),
-        other => fail(&format!("router command {other:?} is not [-c, FILE]")),
-    };
-    let router_config = host_path(router, &config_arg, &scratch);
-    let mut config =
-        zenoh::Config::from_file(&router_config).unwrap_or_else(|e| panic!("{router_config}: {e}"));
     let port = amod_bus::free_local_port().unwrap_or_else(|e| panic!("{e}"));
     let endpoint = format!("tcp/127.0.0.1:{port}");
-    if let Err(e) = config.insert_json5("listen/endpoints", &format!("[\"{endpoint}\"]")) {
-        panic!("{e}");
+    let mut nodes = Processes(Vec::new());
+    let mut router_command = Command::new(binary("amod-router"));
+    router_command
+        .args(
+            router.command[1..]
+                .iter()
+                .map(|a| host_path(router, a, &scratch)),
+        )
+        .args(["--listen", &endpoint])
+        .arg("--dictionary")
+        .arg(secrets.join("dictionary.txt"))
+        .env("RUST_LOG", "warn")
+        .stdin(Stdio::null());
+    match router_command.spawn() {
+        Ok(child) => nodes.0.push(("router".to_owned(), child)),
+        Err(e) => panic!("cannot start the router: {e}"),
     }
-    let router_session = amod_bus::open(config)
-        .await
-        .unwrap_or_else(|e| panic!("opening the router: {e}"));
+    let listening = (0..200).any(|_| {
+        std::thread::sleep(Duration::from_millis(50));
+        std::net::TcpStream::connect(("127.0.0.1", port)).is_ok()
+    });
+    assert!(listening, "the router does not listen on {endpoint}");
 
     // Every other service: its command with host paths, reaching the router
     // here (`--connect` replaces the client file's endpoint).
@@ -345,7 +389,6 @@ async fn the_compose_services_run_as_processes_give_the_embedded_metrics() {
         ),
         other => panic!("cannot run collect: {other:?}"),
     }
-    let mut nodes = Processes(Vec::new());
     for name in std::iter::once(&"deepc".to_owned()).chain(region_nodes.iter().copied()) {
         match command_of(name).spawn() {
             Ok(child) => nodes.0.push((name.clone(), child)),
@@ -364,8 +407,8 @@ async fn the_compose_services_run_as_processes_give_the_embedded_metrics() {
     let deployed: serde_json::Value = serde_json::from_slice(&output.stdout)
         .unwrap_or_else(|e| panic!("the fleet's stdout is not its JSON report: {e}"));
 
-    // SIGTERM stops every node cleanly.
-    for (name, child) in &mut nodes.0 {
+    // SIGTERM stops every node cleanly, the router last.
+    for (name, child) in nodes.0.iter_mut().rev() {
         let _ = Command::new("kill")
             .args(["-TERM", &child.id().to_string()])
             .status();
@@ -384,7 +427,6 @@ async fn the_compose_services_run_as_processes_give_the_embedded_metrics() {
         }
     }
     drop(nodes);
-    let _ = router_session.close().await;
 
     // The same run with every node embedded, on data collected here the
     // way `amod-sim run` collects its own (the scenario framed for

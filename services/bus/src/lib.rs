@@ -15,6 +15,7 @@ pub use zenoh::Session;
 mod assembler;
 mod clock;
 mod node;
+mod presence;
 mod report_rejections;
 mod run_end;
 mod run_gate;
@@ -23,6 +24,7 @@ pub use clock::{
     Clock, ClockArgs, ClockError, MAX_LAG_TICKS, MAX_SKEW_TICKS, OFF_CLOCK, WallClock, unix_now_s,
 };
 pub use node::{NodeArgs, NodeContext, NodeSetup, node_main, on_known_nodes};
+pub use presence::{Presence, PresenceChange};
 pub use report_rejections::{REPORT_EVERY, RejectionReporter};
 pub use run_end::Runs;
 pub use run_gate::{
@@ -137,8 +139,9 @@ impl ZenohArgs {
             insert(&mut config, "listen/endpoints", &json_list(&self.listen))?;
         }
         if let (Some(user), Some(path)) = (&self.user, &self.password_file) {
-            let password = std::fs::read_to_string(path)
-                .map_err(|e| BusError::Config(format!("--zenoh-password-file {}: {e}", path.display())))?;
+            let password = std::fs::read_to_string(path).map_err(|e| {
+                BusError::Config(format!("--zenoh-password-file {}: {e}", path.display()))
+            })?;
             let password = password.lines().next().unwrap_or("").trim();
             if password.is_empty() {
                 return Err(BusError::Config(format!(
@@ -146,8 +149,16 @@ impl ZenohArgs {
                     path.display()
                 )));
             }
-            insert(&mut config, "transport/auth/usrpwd/user", &format!("{user:?}"))?;
-            insert(&mut config, "transport/auth/usrpwd/password", &format!("{password:?}"))?;
+            insert(
+                &mut config,
+                "transport/auth/usrpwd/user",
+                &format!("{user:?}"),
+            )?;
+            insert(
+                &mut config,
+                "transport/auth/usrpwd/password",
+                &format!("{password:?}"),
+            )?;
         }
         Ok(config)
     }

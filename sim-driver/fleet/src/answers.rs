@@ -9,7 +9,7 @@ use amod_bus::Shutdown;
 use amod_proto::v1;
 use amod_sim_core::Simulator;
 
-use crate::bus::{Bus, of_this_run};
+use crate::bus::{Bus, next_departure, of_this_run};
 use crate::wire::{self, Command};
 use crate::{Degraded, FleetError, FleetStats};
 
@@ -48,25 +48,41 @@ pub(crate) async fn await_regions(
     let mut answers: BTreeMap<u32, Vec<Command>> = BTreeMap::new();
     // Regions whose node stopped answering are not waited for, only heard
     // during a short grace once the others are in.
-    let down: Vec<u32> = expected
+    let mut down: Vec<u32> = expected
         .iter()
         .copied()
         .filter(|&r| stats.open_span(r).is_some())
         .collect();
-    let awaited = |answers: &BTreeMap<u32, Vec<Command>>| {
-        expected
-            .iter()
-            .all(|r| answers.contains_key(r) || down.contains(r))
-    };
+    // Nodes that went away between two ticks, and during this one after
+    // answering it: down from this tick, and from the next.
+    let mut gone_after_answer = Vec::new();
+    if !strict {
+        for region in bus.departed_regions() {
+            mark_departed(stats, expected, &mut down, region, tick.seq);
+        }
+    }
     let mut deadline = tokio::time::Instant::now() + timeout;
     let mut in_grace = false;
     while answers.len() < expected.len() {
-        if !in_grace && awaited(&answers) {
+        let awaited = expected
+            .iter()
+            .all(|r| answers.contains_key(r) || down.contains(r));
+        if !in_grace && awaited {
             in_grace = true;
             deadline = deadline.min(tokio::time::Instant::now() + timeout.min(DOWN_GRACE));
         }
         let received = tokio::select! {
             received = bus.targets.recv() => received,
+            region = next_departure(&mut bus.region_nodes, &bus.keys), if !strict => {
+                // Gone (its liveliness token with it): no use waiting for
+                // its answer until the timeout.
+                if answers.contains_key(&region) {
+                    gone_after_answer.push(region);
+                } else {
+                    mark_departed(stats, expected, &mut down, region, tick.seq);
+                }
+                continue;
+            }
             _ = tokio::time::sleep_until(deadline) => None,
             _ = shutdown.wait() => return Err(FleetError::Interrupted { sim_time_s: sim.time_s() }),
         };
@@ -137,10 +153,17 @@ pub(crate) async fn await_regions(
     }
     // Close the spans of nodes that answered again; count the others' tick.
     for &region in expected {
+        let answered = answers.contains_key(&region);
         let Some(span) = stats.open_span(region) else {
             continue;
         };
-        if answers.contains_key(&region) {
+        if answered && span.from_tick == tick.seq {
+            // Back before it missed a tick (restarted between two): no span.
+            let role = Degraded::region_role(region);
+            stats
+                .degraded
+                .retain(|d| !(d.role == role && d.to_tick.is_none()));
+        } else if answered {
             span.to_tick = Some(tick.seq.saturating_sub(1));
             tracing::info!(
                 region,
@@ -151,7 +174,36 @@ pub(crate) async fn await_regions(
             span.ticks += 1;
         }
     }
+    for region in gone_after_answer {
+        mark_departed(stats, expected, &mut down, region, tick.seq + 1);
+    }
     Ok(answers)
+}
+
+/// Lockstep: `region`'s node went away; unless already down, its region is
+/// degraded from tick `from` (a span of 0 ticks so far) and not waited for.
+fn mark_departed(
+    stats: &mut FleetStats,
+    expected: &[u32],
+    down: &mut Vec<u32>,
+    region: u32,
+    from: u64,
+) {
+    if !expected.contains(&region) || down.contains(&region) || stats.open_span(region).is_some() {
+        return;
+    }
+    tracing::warn!(
+        region,
+        tick = from,
+        "region node {region} went away (its liveliness token is gone): its region goes uncontrolled until it answers again"
+    );
+    stats.degraded.push(Degraded {
+        role: Degraded::region_role(region),
+        from_tick: from,
+        to_tick: None,
+        ticks: 0,
+    });
+    down.push(region);
 }
 
 /// How the fleet waits for the region nodes in lockstep.
@@ -205,6 +257,37 @@ fn track_live_silence(
             None => {}
         }
     }
+}
+
+/// Live mode: opens a degraded span for `region` at once when its node went
+/// away (its liveliness token gone), without waiting for its silence; the
+/// span closes, as a silent one does, when the region is heard again.
+fn open_departure_span(
+    stats: &mut FleetStats,
+    expected: &[u32],
+    region: u32,
+    tick: u64,
+    first_controlled: u64,
+    last_applied: &BTreeMap<u32, u64>,
+) {
+    if !expected.contains(&region) || stats.open_span(region).is_some() {
+        return;
+    }
+    let heard = last_applied
+        .get(&region)
+        .copied()
+        .unwrap_or(first_controlled.saturating_sub(1));
+    tracing::warn!(
+        region,
+        tick,
+        "region node {region} went away (its liveliness token is gone): its region is uncontrolled"
+    );
+    stats.degraded.push(Degraded {
+        role: Degraded::region_role(region),
+        from_tick: heard + 1,
+        to_tick: None,
+        ticks: tick.saturating_sub(heard),
+    });
 }
 
 /// How long the fleet still listens, once every live node has answered, for
@@ -273,7 +356,18 @@ pub(crate) fn take_live_regions(
                 .count(format!("region/{region}/targets: {reason}")),
         }
     }
+    let departed = bus.departed_regions();
     if applied && tick.seq >= bus.first_controlled {
+        for region in departed {
+            open_departure_span(
+                stats,
+                expected,
+                region,
+                tick.seq,
+                bus.first_controlled,
+                last_applied,
+            );
+        }
         track_live_silence(
             stats,
             expected,

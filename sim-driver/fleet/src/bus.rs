@@ -4,6 +4,7 @@ use std::collections::BTreeMap;
 
 use amod_bus::{BusError, Publisher, Rejections, RunRefusal, Session, Subscription};
 use amod_proto::Keys;
+use amod_proto::keys::Role;
 use amod_proto::v1::{self, TargetBatch};
 use amod_sim_core::Simulator;
 
@@ -24,6 +25,9 @@ pub(crate) struct Bus {
     pub rejections: Rejections,
     /// The nodes' own refusal counts (`rejections/<role>/<id>`).
     remote: Subscription<v1::RejectionCounts>,
+    /// The region nodes' liveliness tokens: a node that goes away is seen
+    /// at once, not only after its silence.
+    pub region_nodes: amod_bus::Presence,
     /// The latest counts of each node of this run, by report role.
     pub remote_counts: BTreeMap<String, BTreeMap<String, u64>>,
     /// Live mode: the first tick under control; answers to earlier ticks
@@ -71,6 +75,25 @@ pub(crate) fn of_this_run(
     false
 }
 
+/// The region whose node's token went away in `change`, if it names one.
+fn departed(keys: &Keys, change: &amod_bus::PresenceChange) -> Option<u32> {
+    let id = change
+        .key
+        .strip_prefix(&keys.all_alive(Role::Coverage).replace('*', ""))?;
+    (!change.alive).then(|| id.parse().ok()).flatten()
+}
+
+/// Waits until a region node goes away (of `region_nodes`, the
+/// [`Bus::region_nodes`]); its region.
+pub(crate) async fn next_departure(region_nodes: &mut amod_bus::Presence, keys: &Keys) -> u32 {
+    loop {
+        let change = region_nodes.recv().await;
+        if let Some(region) = departed(keys, &change) {
+            return region;
+        }
+    }
+}
+
 impl Bus {
     /// Takes in the refusal counts the nodes told since the last call: the
     /// latest of each node of this run, under its role in the report
@@ -107,6 +130,16 @@ impl Bus {
         }
     }
 
+    /// The regions whose node went away (its liveliness token gone) since
+    /// the last call.
+    pub fn departed_regions(&mut self) -> Vec<u32> {
+        let mut gone = Vec::new();
+        while let Some(change) = self.region_nodes.try_recv() {
+            gone.extend(departed(&self.keys, &change));
+        }
+        gone
+    }
+
     /// Whether `batch` answers this run (see [`of_this_run`]).
     pub fn of_this_run(&self, batch: &TargetBatch, part: impl FnOnce() -> String) -> bool {
         of_this_run(&self.rejections, self.epoch, batch, part)
@@ -141,6 +174,8 @@ impl Bus {
                 None
             },
             remote: Subscription::new(session, &keys.all_rejections(), rejections.clone()).await?,
+            region_nodes: amod_bus::Presence::watch(session, &keys.all_alive(Role::Coverage))
+                .await?,
             remote_counts: BTreeMap::new(),
             rejections,
             keys,
