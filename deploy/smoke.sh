@@ -157,7 +157,7 @@ compose=("${compose_cmd[@]}" -p "$project" -f deploy/compose.yaml -f deploy/comp
 # A container beside the stack: the same image, network and mounts.
 beside() {
     docker run --network host -v "$work/zenoh:/etc/amod:ro" -v "$work/secrets:/run/amod/secrets:ro" \
-        -v "$work/data:/data:ro" -e RUST_LOG=info "$@"
+        -v "$work/data:/data:ro" -e RUST_LOG=info -e NO_COLOR=1 "$@"
 }
 container() { "${compose[@]}" ps -q "$1"; }
 restarts() { docker inspect -f '{{.RestartCount}}' "$(container "$1")"; }
@@ -233,13 +233,13 @@ if beside --rm amod:latest amod-coverage --scenario /data/short.toml --region 0 
     --config /etc/amod/client.json5 >"$work/stranger.out" 2>"$work/stranger.log"; then
     fail "a client without credentials was let in"
 fi
-log "2. a client without credentials is refused: $(grep -m1 -io 'error.*' "$work/stranger.log" | cut -c1-160)"
+log "2. a client without credentials is refused: $(grep '^error:' "$work/stranger.log" | tail -n 1 | cut -c1-120)"
 if beside --rm -v "$work/wrong.password:/wrong.password:ro" amod:latest amod-coverage \
     --scenario /data/short.toml --region 0 --fleet $fleet --config /etc/amod/client.json5 \
     --zenoh-user region-0 --zenoh-password-file /wrong.password >"$work/wrong.out" 2>"$work/wrong.log"; then
     fail "a client with a wrong password was let in"
 fi
-log "2. a client with a wrong password is refused: $(grep -m1 -io 'error.*' "$work/wrong.log" | cut -c1-160)"
+log "2. a client with a wrong password is refused: $(grep '^error:' "$work/wrong.log" | tail -n 1 | cut -c1-120)"
 
 # --- 3. An authenticated intruder on other roles' keys --------------------
 beside -d --name "$project-intruder" amod:latest amod-sim run --scenario /data/short.toml \

@@ -9,7 +9,7 @@ use amod_bus::Shutdown;
 use amod_proto::v1;
 use amod_sim_core::Simulator;
 
-use crate::bus::{Bus, next_departure, of_this_run};
+use crate::bus::{Bus, next_region_change, of_this_run};
 use crate::wire::{self, Command};
 use crate::{Degraded, FleetError, FleetStats};
 
@@ -35,6 +35,11 @@ pub(crate) fn apply(
 
 /// Lockstep: waits for the answer of every expected region to `tick`;
 /// returns the commands by region (applied in region order by the caller).
+///
+/// A node that goes away (its liveliness token gone) opens a degraded span
+/// at once and is still waited for until the timeout: if it comes back
+/// (its token again), the tick is published again for it, and its late
+/// answer is taken (the span then ends at this tick, with 0 ticks missed).
 pub(crate) async fn await_regions(
     bus: &mut Bus,
     sim: &Simulator,
@@ -46,19 +51,19 @@ pub(crate) async fn await_regions(
 ) -> Result<BTreeMap<u32, Vec<Command>>, FleetError> {
     let Wait { timeout, strict } = wait;
     let mut answers: BTreeMap<u32, Vec<Command>> = BTreeMap::new();
-    // Regions whose node stopped answering are not waited for, only heard
-    // during a short grace once the others are in.
-    let mut down: Vec<u32> = expected
+    // Regions whose node has missed a tick already are not waited for,
+    // only heard during a short grace once the others are in.
+    let down: Vec<u32> = expected
         .iter()
         .copied()
-        .filter(|&r| stats.open_span(r).is_some())
+        .filter(|&r| stats.open_span(r).is_some_and(|s| s.from_tick < tick.seq))
         .collect();
-    // Nodes that went away between two ticks, and during this one after
-    // answering it: down from this tick, and from the next.
+    // Nodes that went away since the last tick, and during this one after
+    // answering it: away from this tick, and from the next.
     let mut gone_after_answer = Vec::new();
     if !strict {
         for region in bus.departed_regions() {
-            mark_departed(stats, expected, &mut down, region, tick.seq);
+            mark_departed(stats, expected, region, tick.seq);
         }
     }
     let mut deadline = tokio::time::Instant::now() + timeout;
@@ -73,13 +78,18 @@ pub(crate) async fn await_regions(
         }
         let received = tokio::select! {
             received = bus.targets.recv() => received,
-            region = next_departure(&mut bus.region_nodes, &bus.keys), if !strict => {
-                // Gone (its liveliness token with it): no use waiting for
-                // its answer until the timeout.
-                if answers.contains_key(&region) {
+            (region, came) = next_region_change(&mut bus.region_nodes, &bus.keys), if !strict => {
+                if !came && answers.contains_key(&region) {
                     gone_after_answer.push(region);
-                } else {
-                    mark_departed(stats, expected, &mut down, region, tick.seq);
+                } else if !came {
+                    mark_departed(stats, expected, region, tick.seq);
+                } else if expected.contains(&region) && !answers.contains_key(&region) {
+                    tracing::info!(
+                        region,
+                        tick = tick.seq,
+                        "region node {region} is back: publishing the tick again for it"
+                    );
+                    bus.republish(region).await?;
                 }
                 continue;
             }
@@ -112,12 +122,14 @@ pub(crate) async fn await_regions(
                     ?timeout,
                     "region node {r} did not answer: its region goes uncontrolled until it answers again"
                 );
-                stats.degraded.push(Degraded {
-                    role: Degraded::region_role(r),
-                    from_tick: tick.seq,
-                    to_tick: None,
-                    ticks: 0,
-                });
+                if stats.open_span(r).is_none() {
+                    stats.degraded.push(Degraded {
+                        role: Degraded::region_role(r),
+                        from_tick: tick.seq,
+                        to_tick: None,
+                        ticks: 0,
+                    });
+                }
             }
             break;
         };
@@ -157,14 +169,14 @@ pub(crate) async fn await_regions(
         let Some(span) = stats.open_span(region) else {
             continue;
         };
-        if answered && span.from_tick == tick.seq {
-            // Back before it missed a tick (restarted between two): no span.
-            let role = Degraded::region_role(region);
-            stats
-                .degraded
-                .retain(|d| !(d.role == role && d.to_tick.is_none()));
-        } else if answered {
-            span.to_tick = Some(tick.seq.saturating_sub(1));
+        if answered {
+            // Away during this tick but back in time to answer it: the
+            // span ends here, with no tick missed.
+            span.to_tick = Some(if span.from_tick == tick.seq {
+                tick.seq
+            } else {
+                tick.seq - 1
+            });
             tracing::info!(
                 region,
                 tick = tick.seq,
@@ -175,27 +187,21 @@ pub(crate) async fn await_regions(
         }
     }
     for region in gone_after_answer {
-        mark_departed(stats, expected, &mut down, region, tick.seq + 1);
+        mark_departed(stats, expected, region, tick.seq + 1);
     }
     Ok(answers)
 }
 
-/// Lockstep: `region`'s node went away; unless already down, its region is
-/// degraded from tick `from` (a span of 0 ticks so far) and not waited for.
-fn mark_departed(
-    stats: &mut FleetStats,
-    expected: &[u32],
-    down: &mut Vec<u32>,
-    region: u32,
-    from: u64,
-) {
-    if !expected.contains(&region) || down.contains(&region) || stats.open_span(region).is_some() {
+/// Lockstep: `region`'s node went away; unless a span is open already, its
+/// region is degraded from tick `from` (0 ticks missed so far).
+fn mark_departed(stats: &mut FleetStats, expected: &[u32], region: u32, from: u64) {
+    if !expected.contains(&region) || stats.open_span(region).is_some() {
         return;
     }
     tracing::warn!(
         region,
         tick = from,
-        "region node {region} went away (its liveliness token is gone): its region goes uncontrolled until it answers again"
+        "region node {region} went away (its liveliness token is gone): waiting for it until the answer timeout"
     );
     stats.degraded.push(Degraded {
         role: Degraded::region_role(region),
@@ -203,7 +209,6 @@ fn mark_departed(
         to_tick: None,
         ticks: 0,
     });
-    down.push(region);
 }
 
 /// How the fleet waits for the region nodes in lockstep.

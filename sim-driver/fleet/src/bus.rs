@@ -28,6 +28,9 @@ pub(crate) struct Bus {
     /// The region nodes' liveliness tokens: a node that goes away is seen
     /// at once, not only after its silence.
     pub region_nodes: amod_bus::Presence,
+    /// The snapshots, events and tick last published, to publish again to a
+    /// region node that comes back while the fleet waits for it (lockstep).
+    pending: Option<PendingTick>,
     /// The latest counts of each node of this run, by report role.
     pub remote_counts: BTreeMap<String, BTreeMap<String, u64>>,
     /// Live mode: the first tick under control; answers to earlier ticks
@@ -39,6 +42,15 @@ pub(crate) struct Bus {
     /// The run's epoch, on every message the fleet publishes; answers of
     /// another run are refused.
     pub epoch: u64,
+}
+
+/// What a tick published: see [`Bus::republish`].
+#[derive(Debug)]
+struct PendingTick {
+    snapshots: Vec<v1::RegionVehicles>,
+    events: v1::RequestEvents,
+    /// `None` when the nodes keep their own clocks.
+    tick: Option<v1::Tick>,
 }
 
 /// Nodes whose refusal counts the fleet keeps at most (a deployment has
@@ -75,21 +87,28 @@ pub(crate) fn of_this_run(
     false
 }
 
-/// The region whose node's token went away in `change`, if it names one.
-fn departed(keys: &Keys, change: &amod_bus::PresenceChange) -> Option<u32> {
-    let id = change
-        .key
-        .strip_prefix(&keys.all_alive(Role::Coverage).replace('*', ""))?;
-    (!change.alive).then(|| id.parse().ok()).flatten()
+/// The region of a region node's liveliness token `key`, if it names one.
+fn region_of_token(keys: &Keys, key: &str) -> Option<u32> {
+    key.strip_prefix(&keys.all_alive(Role::Coverage).replace('*', ""))?
+        .parse()
+        .ok()
 }
 
-/// Waits until a region node goes away (of `region_nodes`, the
-/// [`Bus::region_nodes`]); its region.
-pub(crate) async fn next_departure(region_nodes: &mut amod_bus::Presence, keys: &Keys) -> u32 {
+/// The region whose node's token went away in `change`, if it names one.
+fn departed(keys: &Keys, change: &amod_bus::PresenceChange) -> Option<u32> {
+    region_of_token(keys, &change.key).filter(|_| !change.alive)
+}
+
+/// Waits until a region node comes or goes (of `region_nodes`, the
+/// [`Bus::region_nodes`]): its region, and whether it came.
+pub(crate) async fn next_region_change(
+    region_nodes: &mut amod_bus::Presence,
+    keys: &Keys,
+) -> (u32, bool) {
     loop {
         let change = region_nodes.recv().await;
-        if let Some(region) = departed(keys, &change) {
-            return region;
+        if let Some(region) = region_of_token(keys, &change.key) {
+            return (region, change.alive);
         }
     }
 }
@@ -176,6 +195,7 @@ impl Bus {
             remote: Subscription::new(session, &keys.all_rejections(), rejections.clone()).await?,
             region_nodes: amod_bus::Presence::watch(session, &keys.all_alive(Role::Coverage))
                 .await?,
+            pending: None,
             remote_counts: BTreeMap::new(),
             rejections,
             keys,
@@ -188,16 +208,23 @@ impl Bus {
     /// Publishes the snapshots and request events of `tick` and, with
     /// `with_clock`, the forecast (at an upper step) and the tick itself.
     pub async fn publish_tick(
-        &self,
+        &mut self,
         sim: &mut Simulator,
         tick: &v1::Tick,
         with_clock: bool,
     ) -> Result<(), BusError> {
-        for (snapshot, publisher) in wire::snapshots(sim, tick).iter().zip(&self.regions) {
+        let snapshots = wire::snapshots(sim, tick);
+        for (snapshot, publisher) in snapshots.iter().zip(&self.regions) {
             publisher.put(snapshot).await?;
         }
         sim.clear_newly_empty();
-        self.requests.put(&wire::request_events(sim, tick)).await?;
+        let events = wire::request_events(sim, tick);
+        self.requests.put(&events).await?;
+        self.pending = Some(PendingTick {
+            snapshots,
+            events,
+            tick: with_clock.then(|| tick.clone()),
+        });
         if !with_clock {
             // A real fleet publishes neither.
             return Ok(());
@@ -215,6 +242,27 @@ impl Bus {
                 .await?;
         }
         self.clock.put(tick).await
+    }
+
+    /// Publishes again what a region node needs of the last tick: its
+    /// region's snapshot, the events and the tick (for a node that came
+    /// back while the fleet waits for it; the nodes that have it already
+    /// take the copies as stale).
+    pub async fn republish(&self, region: u32) -> Result<(), BusError> {
+        let Some(pending) = &self.pending else {
+            return Ok(());
+        };
+        if let (Some(snapshot), Some(publisher)) = (
+            pending.snapshots.get(region as usize),
+            self.regions.get(region as usize),
+        ) {
+            publisher.put(snapshot).await?;
+        }
+        self.requests.put(&pending.events).await?;
+        if let Some(tick) = &pending.tick {
+            self.clock.put(tick).await?;
+        }
+        Ok(())
     }
 }
 

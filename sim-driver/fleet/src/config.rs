@@ -87,17 +87,20 @@ pub struct FleetConfig {
     pub strict: bool,
 }
 
-/// A span of ticks during which a node did not answer and its role was
-/// carried out degraded (a region uncontrolled).
+/// A span of ticks during which a node was away or did not answer, and its
+/// role was carried out degraded (a region uncontrolled) where it did not.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Degraded {
     /// The role, e.g. `region/3`.
     pub role: String,
-    /// The first tick it did not answer.
+    /// The first tick it did not answer, or (lockstep) during which it went
+    /// away.
     pub from_tick: u64,
-    /// The last tick it did not answer (`None`: until the end of the run).
+    /// The last tick of the span: the last it did not answer, or (lockstep)
+    /// `from_tick` for a node that went away and came back in time to
+    /// answer that tick (`None`: until the end of the run).
     pub to_tick: Option<u64>,
-    /// Ticks it did not answer in the span.
+    /// Ticks it did not answer in the span (0: away, but no tick missed).
     pub ticks: u64,
 }
 
