@@ -8,9 +8,10 @@
 //! A killed region node is seen at once (its liveliness token goes); the
 //! fleet waits for it until the answer timeout and, when its token is back,
 //! publishes the pending tick again for it, so it answers that very tick.
-//! A killed DeePC node costs the upper step it misses (the regions wait for
-//! its plan until the timeout, then act without one, as the paper's
-//! fallback) and resumes from its rolling window.
+//! A killed DeePC node is in `degraded` as `deepc` while its token is gone;
+//! it costs the upper step it misses (the regions wait for its plan until
+//! the timeout, then act without one, as the paper's fallback) and resumes
+//! from its rolling window.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -184,7 +185,10 @@ async fn killed_nodes_rejoin_a_lockstep_run() {
         .arg(&data)
         .env("RUST_LOG", "warn")
         .status();
-    assert!(collected.is_ok_and(|s| s.success()), "amod-sim collect failed");
+    assert!(
+        collected.is_ok_and(|s| s.success()),
+        "amod-sim collect failed"
+    );
 
     let port = amod_bus::free_local_port().unwrap_or_else(|e| panic!("{e}"));
     let endpoint = format!("tcp/127.0.0.1:{port}");
@@ -219,5 +223,5 @@ async fn killed_nodes_rejoin_a_lockstep_run() {
     drop(nodes);
     let _ = session.close().await;
     check(&clean, &region, "region/2");
-    check(&clean, &deepc, "region/");
+    check(&clean, &deepc, "deepc");
 }

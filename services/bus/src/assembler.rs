@@ -20,9 +20,10 @@
 //!
 //! Every refusal of a part is decided by [`Assembler::refuses`] (which
 //! [`Assembler::slot`] asks): stale numbers, numbers more than [`WINDOW`]
-//! past the last released one, and, before anything is released, more than
-//! [`WINDOW`] numbers held. So the slots held stay bounded whatever peers
-//! send. Which run a part belongs to is decided before it gets here
+//! past the last released one, and, before anything is released, numbers
+//! above the [`FRESH_SLOTS`] lowest held (a lower one evicts the highest
+//! held). So the slots held stay bounded whatever peers send, and forged
+//! far-future numbers cannot keep a fresh node from its run's first tick. Which run a part belongs to is decided before it gets here
 //! ([`crate::RunGate`]): an assembler holds the parts of one run.
 
 use std::collections::BTreeMap;
@@ -46,6 +47,14 @@ pub trait Slot: Default {
 /// lockstep is never more than one tick ahead, one in live mode a few.
 pub const WINDOW: u64 = 120;
 
+/// Sequence numbers a node that has released nothing yet holds at most:
+/// the lowest ones. It cannot tell real numbers from forged ones yet, but a
+/// real run's first tick comes right after its snapshots and events, and
+/// is lower than anything forged far ahead: a lower number evicts the
+/// highest held. (A slot can hold megabytes of snapshot: 100 forged
+/// far-future snapshots then cost a fresh node 4 slots, not 100.)
+pub const FRESH_SLOTS: usize = 4;
+
 /// Why a part was not taken.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Refused {
@@ -55,7 +64,7 @@ pub enum Refused {
     /// one: forged, from another run, or from a fleet this node lost.
     Ahead,
     /// A node that has released nothing yet (it cannot tell which numbers
-    /// are real) already holds [`WINDOW`] sequence numbers.
+    /// are real) already holds [`FRESH_SLOTS`] sequence numbers, all lower.
     Full,
 }
 
@@ -126,8 +135,13 @@ impl<S: Slot> Assembler<S> {
         } else if self.released > 0 && seq - self.released > WINDOW {
             Some(Refused::Ahead)
         } else if self.released == 0
-            && self.slots.len() >= WINDOW as usize
+            && self.slots.len() >= FRESH_SLOTS
             && !self.slots.contains_key(&seq)
+            && self
+                .slots
+                .keys()
+                .next_back()
+                .is_some_and(|&highest| seq > highest)
         {
             Some(Refused::Full)
         } else {
@@ -136,10 +150,14 @@ impl<S: Slot> Assembler<S> {
     }
 
     /// The slot of `seq`, to add a part to (created empty if needed);
-    /// refused when `seq` is already over.
+    /// refused when `seq` is already over. Before anything is released, a
+    /// new slot beyond [`FRESH_SLOTS`] evicts the highest one held.
     pub fn slot(&mut self, seq: u64) -> Result<&mut S, Refused> {
         if let Some(refused) = self.refuses(seq) {
             return Err(refused);
+        }
+        if self.released == 0 && self.slots.len() >= FRESH_SLOTS && !self.slots.contains_key(&seq) {
+            self.slots.pop_last();
         }
         Ok(self.slots.entry(seq).or_default())
     }
@@ -340,15 +358,27 @@ mod tests {
         for live in [false, true] {
             let mut asm = Assembler::new();
             // Before anything is released a far-future number is held (a
-            // fresh node cannot tell), but only so many of them.
+            // fresh node cannot tell), but only the lowest few.
             add(&mut asm, u64::MAX, 'a')?;
             add(&mut asm, 1_000_000_000_000, 'a')?;
             for seq in 0..WINDOW {
                 let _ = add(&mut asm, 2_000_000_000_000 + seq, 'a');
             }
-            assert_eq!(asm.len(), WINDOW as usize);
-            assert_eq!(add(&mut asm, 5, 'a'), Err(Refused::Full));
-            assert_eq!(add(&mut asm, u64::MAX, 'b'), Ok(()), "held already");
+            assert_eq!(asm.len(), FRESH_SLOTS);
+            assert_eq!(
+                add(&mut asm, 3_000_000_000_000, 'a'),
+                Err(Refused::Full),
+                "higher than all held"
+            );
+            // The real run's tick is lower: it evicts the highest.
+            assert_eq!(add(&mut asm, 5, 'a'), Ok(()));
+            assert_eq!(asm.len(), FRESH_SLOTS);
+            assert!(asm.get(5).is_some());
+            assert_eq!(
+                add(&mut asm, 1_000_000_000_000, 'b'),
+                Ok(()),
+                "held already"
+            );
             asm.clear();
             add(&mut asm, u64::MAX, 'a')?;
             // The real run's first tick is released; the forged slot goes.

@@ -211,6 +211,50 @@ fn mark_departed(stats: &mut FleetStats, expected: &[u32], region: u32, from: u6
     });
 }
 
+/// The role of the upper-layer node in [`Degraded`] spans.
+const PLANNER_ROLE: &str = "deepc";
+
+/// At every tick of a policy with an upper layer: a span for the upper-layer
+/// node while it is away (its liveliness token gone; `changes` as
+/// [`Bus::planner_changes`] gives them), from the tick it went to the tick
+/// it came back, `ticks` counting the ticks in between. (What it costs
+/// shows in the regions' spans: they wait for its plan.)
+pub(crate) fn track_planner(stats: &mut FleetStats, changes: Vec<bool>, tick: u64) {
+    let open = |stats: &mut FleetStats| {
+        stats
+            .degraded
+            .iter()
+            .position(|d| d.role == PLANNER_ROLE && d.to_tick.is_none())
+    };
+    for came in changes {
+        match (came, open(stats)) {
+            (false, None) => {
+                tracing::warn!(
+                    tick,
+                    "the upper-layer node went away (its liveliness token is gone): no plans until it is back"
+                );
+                stats.degraded.push(Degraded {
+                    role: PLANNER_ROLE.to_owned(),
+                    from_tick: tick,
+                    to_tick: None,
+                    ticks: 1,
+                });
+            }
+            (true, Some(i)) => {
+                let span = &mut stats.degraded[i];
+                span.to_tick = Some(tick);
+                span.ticks = tick - span.from_tick + 1;
+                tracing::info!(tick, "the upper-layer node is back");
+            }
+            _ => {}
+        }
+    }
+    if let Some(i) = open(stats) {
+        let span = &mut stats.degraded[i];
+        span.ticks = tick - span.from_tick + 1;
+    }
+}
+
 /// How the fleet waits for the region nodes in lockstep.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Wait {

@@ -28,6 +28,8 @@ pub(crate) struct Bus {
     /// The region nodes' liveliness tokens: a node that goes away is seen
     /// at once, not only after its silence.
     pub region_nodes: amod_bus::Presence,
+    /// The upper-layer node's liveliness tokens.
+    planner: amod_bus::Presence,
     /// The snapshots, events and tick last published, to publish again to a
     /// region node that comes back while the fleet waits for it (lockstep).
     pending: Option<PendingTick>,
@@ -159,6 +161,16 @@ impl Bus {
         gone
     }
 
+    /// The upper-layer node's comings (`true`) and goings (`false`) since
+    /// the last call.
+    pub fn planner_changes(&mut self) -> Vec<bool> {
+        let mut changes = Vec::new();
+        while let Some(change) = self.planner.try_recv() {
+            changes.push(change.alive);
+        }
+        changes
+    }
+
     /// Whether `batch` answers this run (see [`of_this_run`]).
     pub fn of_this_run(&self, batch: &TargetBatch, part: impl FnOnce() -> String) -> bool {
         of_this_run(&self.rejections, self.epoch, batch, part)
@@ -195,6 +207,7 @@ impl Bus {
             remote: Subscription::new(session, &keys.all_rejections(), rejections.clone()).await?,
             region_nodes: amod_bus::Presence::watch(session, &keys.all_alive(Role::Coverage))
                 .await?,
+            planner: amod_bus::Presence::watch(session, &keys.all_alive(Role::Deepc)).await?,
             pending: None,
             remote_counts: BTreeMap::new(),
             rejections,

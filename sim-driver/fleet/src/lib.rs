@@ -180,6 +180,10 @@ impl FleetLoop<'_> {
         }
         self.region_answers(&tick, warmup, applied, shutdown)
             .await?;
+        let planner_changes = self.bus.planner_changes();
+        if config.expect_planner && applied {
+            answers::track_planner(&mut self.stats, planner_changes, tick.seq);
+        }
         // The LP node answers every tick outside a collection warm-up.
         if config.expect_lp && !warmup {
             self.lp_answer(&tick, controlled, shutdown).await?;
