@@ -236,7 +236,7 @@ impl Bus {
         self.pending = Some(PendingTick {
             snapshots,
             events,
-            tick: with_clock.then(|| tick.clone()),
+            tick: with_clock.then(|| *tick),
         });
         if !with_clock {
             // A real fleet publishes neither.
