@@ -18,89 +18,65 @@ use sim_driver::run::{self as runs, Policy, RunReport, Warmup};
 
 /// Listens to the run's clock and, at a few of its ticks, publishes one
 /// forged message each, until `stop`.
-fn spawn_forger(session: Session, keys: Keys, regions: u32, mut stop: Shutdown) {
-    tokio::spawn(async move {
-        let Ok(clock) = session.declare_subscriber(keys.clock()).await else {
-            return;
-        };
-        loop {
-            let sample = tokio::select! {
-                sample = clock.recv_async() => match sample { Ok(s) => s, Err(_) => return },
-                _ = stop.wait() => return,
-            };
-            let Ok(tick) = amod_proto::decode::<Tick>(&sample.payload().to_bytes()) else {
-                continue;
-            };
-            let epoch = tick.epoch;
-            let r = regions as usize;
-            let put = |key: String, bytes: Vec<u8>| {
-                let session = session.clone();
-                async move {
-                    let _ = session.put(key, bytes).await;
-                }
-            };
-            match tick.seq {
-                // The next tick, of another run.
-                5 => {
-                    let forged = Tick {
-                        seq: 6,
-                        epoch: amod_bus::new_epoch(),
-                        ..tick
-                    };
-                    put(keys.clock(), prost::Message::encode_to_vec(&forged)).await;
-                }
-                // A plan of another run that would send everybody from 0 to 1.
-                7 => {
-                    let mut transfers = vec![0.0; r * r];
-                    transfers[1] = 50.0;
-                    let mut ratios = vec![0.0; r * r];
-                    for i in 0..r {
-                        ratios[i * r + i] = 1.0;
-                    }
-                    let plan = TransferPlan {
-                        step: 1,
-                        regions,
-                        transfers: transfers.clone(),
-                        ratios,
-                        optimum: vec![0.0; r * r],
-                        status: SolverStatus::Solved as i32,
-                        epoch: amod_bus::new_epoch(),
-                        ..Default::default()
-                    };
-                    put(keys.plan(), prost::Message::encode_to_vec(&plan)).await;
-                }
-                // Snapshots far in the future, of this run.
-                9 => {
-                    for _ in 0..3 {
-                        let snapshot = RegionVehicles {
-                            tick_seq: 1_000_000_000_000,
-                            region: 1,
-                            vehicles: Vec::new(),
-                            epoch,
-                        };
-                        put(
-                            keys.region_vehicles(1),
-                            prost::Message::encode_to_vec(&snapshot),
-                        )
-                        .await;
-                    }
-                }
-                // A batch for the last tick there can be, of this run.
-                11 => {
-                    let batch = TargetBatch {
-                        tick_seq: u64::MAX,
-                        region: 2,
-                        targets: Vec::new(),
-                        epoch,
-                    };
-                    put(
-                        keys.region_targets(2),
-                        prost::Message::encode_to_vec(&batch),
-                    )
-                    .await;
-                }
-                _ => {}
+fn spawn_forger(session: Session, keys: Keys, regions: u32, stop: Shutdown) {
+    support::forge_on_every_tick(session, keys, stop, move |keys, tick| {
+        let epoch = tick.epoch;
+        let r = regions as usize;
+        match tick.seq {
+            // The next tick, of another run.
+            5 => {
+                let forged = Tick {
+                    seq: 6,
+                    epoch: amod_bus::new_epoch(),
+                    ..*tick
+                };
+                vec![(keys.clock(), prost::Message::encode_to_vec(&forged))]
             }
+            // A plan of another run that would send everybody from 0 to 1.
+            7 => {
+                let mut transfers = vec![0.0; r * r];
+                transfers[1] = 50.0;
+                let mut ratios = vec![0.0; r * r];
+                for i in 0..r {
+                    ratios[i * r + i] = 1.0;
+                }
+                let plan = TransferPlan {
+                    step: 1,
+                    regions,
+                    transfers: transfers.clone(),
+                    ratios,
+                    optimum: vec![0.0; r * r],
+                    status: SolverStatus::Solved as i32,
+                    epoch: amod_bus::new_epoch(),
+                    ..Default::default()
+                };
+                vec![(keys.plan(), prost::Message::encode_to_vec(&plan))]
+            }
+            // Snapshots far in the future, of this run.
+            9 => {
+                let snapshot = RegionVehicles {
+                    tick_seq: 1_000_000_000_000,
+                    region: 1,
+                    vehicles: Vec::new(),
+                    epoch,
+                };
+                let bytes = prost::Message::encode_to_vec(&snapshot);
+                vec![(keys.region_vehicles(1), bytes); 3]
+            }
+            // A batch for the last tick there can be, of this run.
+            11 => {
+                let batch = TargetBatch {
+                    tick_seq: u64::MAX,
+                    region: 2,
+                    targets: Vec::new(),
+                    epoch,
+                };
+                vec![(
+                    keys.region_targets(2),
+                    prost::Message::encode_to_vec(&batch),
+                )]
+            }
+            _ => Vec::new(),
         }
     });
 }

@@ -5,6 +5,7 @@ use std::process::{Command, Stdio};
 
 use sim_driver::run::Policy;
 
+#[allow(dead_code, unused_imports)]
 mod support;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

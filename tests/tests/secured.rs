@@ -142,58 +142,46 @@ impl Drop for Deployment {
 /// With region 1's credentials, at every tick: a batch sending every
 /// vehicle of region 0 to one node, a plan moving 50 vehicles, and a tick
 /// far ahead, all with the run's epoch.
-fn spawn_intruder(session: Session, keys: Keys, node: u64, mut stop: Shutdown) {
-    tokio::spawn(async move {
-        let Ok(clock) = session.declare_subscriber(keys.clock()).await else {
-            return;
+fn spawn_intruder(session: Session, keys: Keys, node: u64, stop: Shutdown) {
+    support::forge_on_every_tick(session, keys, stop, move |keys, tick| {
+        use prost::Message as _;
+        let batch = TargetBatch {
+            tick_seq: tick.seq,
+            region: 0,
+            targets: (1..=300)
+                .map(|vehicle_id| Target {
+                    vehicle_id,
+                    node,
+                    reason: TargetReason::Coverage as i32,
+                })
+                .collect(),
+            epoch: tick.epoch,
         };
-        loop {
-            let sample = tokio::select! {
-                sample = clock.recv_async() => match sample { Ok(s) => s, Err(_) => return },
-                _ = stop.wait() => return,
-            };
-            let Ok(tick) = amod_proto::decode::<Tick>(&sample.payload().to_bytes()) else {
-                continue;
-            };
-            let batch = TargetBatch {
-                tick_seq: tick.seq,
-                region: 0,
-                targets: (1..=300)
-                    .map(|vehicle_id| Target {
-                        vehicle_id,
-                        node,
-                        reason: TargetReason::Coverage as i32,
-                    })
-                    .collect(),
-                epoch: tick.epoch,
-            };
-            let mut ratios = vec![0.0; 25];
-            for i in 0..5 {
-                ratios[i * 5 + i] = 1.0;
-            }
-            let mut transfers = vec![0.0; 25];
-            transfers[1] = 50.0;
-            let plan = TransferPlan {
-                step: tick.upper_step.max(1) + 1,
-                regions: 5,
-                transfers: transfers.clone(),
-                ratios,
-                status: SolverStatus::Solved as i32,
-                optimum: transfers,
-                epoch: tick.epoch,
-                ..Default::default()
-            };
-            let ahead = Tick {
-                seq: tick.seq + 3,
-                ..tick
-            };
-            use prost::Message as _;
-            let _ = session
-                .put(keys.region_targets(0), batch.encode_to_vec())
-                .await;
-            let _ = session.put(keys.plan(), plan.encode_to_vec()).await;
-            let _ = session.put(keys.clock(), ahead.encode_to_vec()).await;
+        let mut ratios = vec![0.0; 25];
+        for i in 0..5 {
+            ratios[i * 5 + i] = 1.0;
         }
+        let mut transfers = vec![0.0; 25];
+        transfers[1] = 50.0;
+        let plan = TransferPlan {
+            step: tick.upper_step.max(1) + 1,
+            regions: 5,
+            transfers: transfers.clone(),
+            ratios,
+            status: SolverStatus::Solved as i32,
+            optimum: transfers,
+            epoch: tick.epoch,
+            ..Default::default()
+        };
+        let ahead = Tick {
+            seq: tick.seq + 3,
+            ..*tick
+        };
+        vec![
+            (keys.region_targets(0), batch.encode_to_vec()),
+            (keys.plan(), plan.encode_to_vec()),
+            (keys.clock(), ahead.encode_to_vec()),
+        ]
     });
 }
 

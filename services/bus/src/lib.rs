@@ -407,7 +407,8 @@ impl<M: Message + Default + Validate + Send + 'static> Subscription<M> {
 /// Counts a message dropped because its subscription's queue is full.
 fn queue_full(rejections: &Rejections, key: &str) {
     rejections.count(format!(
-        "{key}: queue full ({SUBSCRIPTION_CAPACITY} messages waiting)"
+        "{}: queue full ({SUBSCRIPTION_CAPACITY} messages waiting)",
+        key_part(key)
     ));
 }
 

@@ -236,7 +236,7 @@ impl Bus {
         self.pending = Some(PendingTick {
             snapshots,
             events,
-            tick: with_clock.then(|| *tick),
+            tick: with_clock.then_some(*tick),
         });
         if !with_clock {
             // A real fleet publishes neither.

@@ -137,3 +137,34 @@ pub async fn embedded_and_processes(
     let _ = std::fs::remove_file(scenario_path);
     (embedded, processes)
 }
+
+/// A peer that follows the run's clock on `session` and, at each tick,
+/// publishes what `forge` makes of it (key, encoded message), until `stop`
+/// fires: the forgers and intruders of the tests.
+pub fn forge_on_every_tick(
+    session: amod_bus::Session,
+    keys: amod_proto::Keys,
+    mut stop: Shutdown,
+    mut forge: impl FnMut(&amod_proto::Keys, &amod_proto::v1::Tick) -> Vec<(String, Vec<u8>)>
+    + Send
+    + 'static,
+) {
+    tokio::spawn(async move {
+        let Ok(clock) = session.declare_subscriber(keys.clock()).await else {
+            return;
+        };
+        loop {
+            let sample = tokio::select! {
+                sample = clock.recv_async() => match sample { Ok(s) => s, Err(_) => return },
+                _ = stop.wait() => return,
+            };
+            let Ok(tick) = amod_proto::decode::<amod_proto::v1::Tick>(&sample.payload().to_bytes())
+            else {
+                continue;
+            };
+            for (key, bytes) in forge(&keys, &tick) {
+                let _ = session.put(key, bytes).await;
+            }
+        }
+    });
+}
