@@ -20,10 +20,13 @@
 //!
 //! Every refusal of a part is decided by [`Assembler::refuses`] (which
 //! [`Assembler::slot`] asks): stale numbers, numbers more than [`WINDOW`]
-//! past the last released one, and, before anything is released, numbers
-//! above the [`FRESH_SLOTS`] lowest held (a lower one evicts the highest
-//! held). So the slots held stay bounded whatever peers send, and forged
-//! far-future numbers cannot keep a fresh node from its run's first tick. Which run a part belongs to is decided before it gets here
+//! past the last released one. Before anything is released, at most
+//! [`FRESH_SLOTS`] numbers are held: a new one evicts the lowest held when
+//! it is higher than all of them, else the highest. So the slots held stay
+//! bounded whatever peers send, forged far-future numbers cannot keep a
+//! fresh node from its run's first tick, and a node on its own clock keeps
+//! its latest ticks while it waits for the fleet's first data. Which run a
+//! part belongs to is decided before it gets here
 //! ([`crate::RunGate`]): an assembler holds the parts of one run.
 
 use std::collections::BTreeMap;
@@ -47,12 +50,14 @@ pub trait Slot: Default {
 /// lockstep is never more than one tick ahead, one in live mode a few.
 pub const WINDOW: u64 = 120;
 
-/// Sequence numbers a node that has released nothing yet holds at most:
-/// the lowest ones. It cannot tell real numbers from forged ones yet, but a
-/// real run's first tick comes right after its snapshots and events, and
-/// is lower than anything forged far ahead: a lower number evicts the
-/// highest held. (A slot can hold megabytes of snapshot: 100 forged
-/// far-future snapshots then cost a fresh node 4 slots, not 100.)
+/// Sequence numbers a node that has released nothing yet holds at most. It
+/// cannot tell real numbers from forged ones yet: a number lower than all
+/// held evicts the highest (a real run's first tick is lower than anything
+/// forged far ahead), a higher one the lowest (a node on its own clock
+/// ticks on while it waits for the fleet). A slot can hold megabytes of
+/// snapshot: 100 forged far-future snapshots cost a fresh node 4 slots, not
+/// 100. (A peer forging faster than a real tick completes could still
+/// evict it: a fresh node's first tick has no better defence.)
 pub const FRESH_SLOTS: usize = 4;
 
 /// Why a part was not taken.
@@ -63,9 +68,6 @@ pub enum Refused {
     /// Its sequence number is more than [`WINDOW`] past the last released
     /// one: forged, from another run, or from a fleet this node lost.
     Ahead,
-    /// A node that has released nothing yet (it cannot tell which numbers
-    /// are real) already holds [`FRESH_SLOTS`] sequence numbers, all lower.
-    Full,
 }
 
 impl Refused {
@@ -74,7 +76,6 @@ impl Refused {
         match self {
             Refused::Stale => "stale",
             Refused::Ahead => "too far ahead of the node's tick",
-            Refused::Full => "too many sequence numbers held before the first tick",
         }
     }
 }
@@ -134,16 +135,6 @@ impl<S: Slot> Assembler<S> {
             Some(Refused::Stale)
         } else if self.released > 0 && seq - self.released > WINDOW {
             Some(Refused::Ahead)
-        } else if self.released == 0
-            && self.slots.len() >= FRESH_SLOTS
-            && !self.slots.contains_key(&seq)
-            && self
-                .slots
-                .keys()
-                .next_back()
-                .is_some_and(|&highest| seq > highest)
-        {
-            Some(Refused::Full)
         } else {
             None
         }
@@ -151,13 +142,19 @@ impl<S: Slot> Assembler<S> {
 
     /// The slot of `seq`, to add a part to (created empty if needed);
     /// refused when `seq` is already over. Before anything is released, a
-    /// new slot beyond [`FRESH_SLOTS`] evicts the highest one held.
+    /// new slot beyond [`FRESH_SLOTS`] evicts the lowest one held if it is
+    /// higher than all of them, else the highest.
     pub fn slot(&mut self, seq: u64) -> Result<&mut S, Refused> {
         if let Some(refused) = self.refuses(seq) {
             return Err(refused);
         }
         if self.released == 0 && self.slots.len() >= FRESH_SLOTS && !self.slots.contains_key(&seq) {
-            self.slots.pop_last();
+            let highest = self.slots.keys().next_back().copied().unwrap_or(0);
+            if seq > highest {
+                self.slots.pop_first();
+            } else {
+                self.slots.pop_last();
+            }
         }
         Ok(self.slots.entry(seq).or_default())
     }
@@ -365,20 +362,16 @@ mod tests {
                 let _ = add(&mut asm, 2_000_000_000_000 + seq, 'a');
             }
             assert_eq!(asm.len(), FRESH_SLOTS);
-            assert_eq!(
-                add(&mut asm, 3_000_000_000_000, 'a'),
-                Err(Refused::Full),
-                "higher than all held"
-            );
+            // Higher than all held: the lowest goes (a node on its own
+            // clock keeps its latest ticks).
+            add(&mut asm, 3_000_000_000_000, 'a')?;
+            assert_eq!(asm.len(), FRESH_SLOTS);
+            assert!(asm.get(3_000_000_000_000).is_some());
             // The real run's tick is lower: it evicts the highest.
             assert_eq!(add(&mut asm, 5, 'a'), Ok(()));
             assert_eq!(asm.len(), FRESH_SLOTS);
             assert!(asm.get(5).is_some());
-            assert_eq!(
-                add(&mut asm, 1_000_000_000_000, 'b'),
-                Ok(()),
-                "held already"
-            );
+            assert!(asm.get(3_000_000_000_000).is_none());
             asm.clear();
             add(&mut asm, u64::MAX, 'a')?;
             // The real run's first tick is released; the forged slot goes.
