@@ -24,7 +24,7 @@ pub use clock::{
     Clock, ClockArgs, ClockError, MAX_LAG_TICKS, MAX_SKEW_TICKS, OFF_CLOCK, WallClock, unix_now_s,
 };
 pub use node::{NodeArgs, NodeContext, NodeSetup, node_main, on_known_nodes};
-pub use presence::{Presence, PresenceChange};
+pub use presence::{Presence, PresenceChange, alive_now, declare_alive, wait_alive};
 pub use report_rejections::{REPORT_EVERY, RejectionReporter};
 pub use run_end::Runs;
 pub use run_gate::{
@@ -442,57 +442,6 @@ pub fn short_reason(error: &ValidationError) -> &'static str {
         ValidationError::RatioRowSum { .. } => "ratio row sum",
         ValidationError::OriginsDestinationsDiffer { .. } => "origins differ from destinations",
         ValidationError::Repeated { .. } => "entry named twice",
-    }
-}
-
-// ---------------------------------------------------------------------------
-// Liveliness
-
-/// Declares the liveliness token `key`; it lives as long as the returned value.
-pub async fn declare_alive(
-    session: &Session,
-    key: String,
-) -> Result<zenoh::liveliness::LivelinessToken, BusError> {
-    session
-        .liveliness()
-        .declare_token(key.clone())
-        .await
-        .map_err(zenoh_error(format!("declaring liveliness token {key}")))
-}
-
-/// The keys of the liveliness tokens alive now under `pattern`.
-pub async fn alive_now(session: &Session, pattern: &str) -> Result<Vec<String>, BusError> {
-    let replies = session
-        .liveliness()
-        .get(pattern)
-        .await
-        .map_err(zenoh_error(format!("querying liveliness {pattern}")))?;
-    let mut keys = Vec::new();
-    while let Ok(reply) = replies.recv_async().await {
-        if let Ok(sample) = reply.result() {
-            keys.push(sample.key_expr().as_str().to_owned());
-        }
-    }
-    keys.sort();
-    Ok(keys)
-}
-
-/// Waits until a liveliness token under `pattern` is alive, polling every
-/// 20 ms for at most `timeout`; whether one came.
-pub async fn wait_alive(
-    session: &Session,
-    pattern: &str,
-    timeout: std::time::Duration,
-) -> Result<bool, BusError> {
-    let deadline = tokio::time::Instant::now() + timeout;
-    loop {
-        if !alive_now(session, pattern).await?.is_empty() {
-            return Ok(true);
-        }
-        if tokio::time::Instant::now() >= deadline {
-            return Ok(false);
-        }
-        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
     }
 }
 

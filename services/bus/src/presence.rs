@@ -1,6 +1,7 @@
 //! Who comes and goes: the liveliness tokens under a pattern, as a stream
 //! of changes a loop drains when it likes (the fleet, to see a node go
-//! away at once instead of after its silence).
+//! away at once instead of after its silence), and the one-shot helpers:
+//! declare a token, list the tokens alive, wait for one.
 
 use tokio::sync::mpsc;
 
@@ -71,5 +72,53 @@ impl Presence {
     /// Changes dropped because they were not drained in time.
     pub fn dropped(&self) -> u64 {
         self.dropped.load(std::sync::atomic::Ordering::Relaxed)
+    }
+}
+
+/// Declares the liveliness token `key`; it lives as long as the returned value.
+pub async fn declare_alive(
+    session: &Session,
+    key: String,
+) -> Result<zenoh::liveliness::LivelinessToken, BusError> {
+    session
+        .liveliness()
+        .declare_token(key.clone())
+        .await
+        .map_err(zenoh_error(format!("declaring liveliness token {key}")))
+}
+
+/// The keys of the liveliness tokens alive now under `pattern`.
+pub async fn alive_now(session: &Session, pattern: &str) -> Result<Vec<String>, BusError> {
+    let replies = session
+        .liveliness()
+        .get(pattern)
+        .await
+        .map_err(zenoh_error(format!("querying liveliness {pattern}")))?;
+    let mut keys = Vec::new();
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.result() {
+            keys.push(sample.key_expr().as_str().to_owned());
+        }
+    }
+    keys.sort();
+    Ok(keys)
+}
+
+/// Waits until a liveliness token under `pattern` is alive, polling every
+/// 20 ms for at most `timeout`; whether one came.
+pub async fn wait_alive(
+    session: &Session,
+    pattern: &str,
+    timeout: std::time::Duration,
+) -> Result<bool, BusError> {
+    let deadline = tokio::time::Instant::now() + timeout;
+    loop {
+        if !alive_now(session, pattern).await?.is_empty() {
+            return Ok(true);
+        }
+        if tokio::time::Instant::now() >= deadline {
+            return Ok(false);
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
     }
 }
