@@ -11,6 +11,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         println!("cargo:rerun-if-changed={}", proto.display());
     }
     let descriptors = protox::compile(&protos, [&root])?;
-    prost_build::Config::new().compile_fds(descriptors)?;
+    // Type names (`prost::Name`): every publication is tagged with its
+    // message's full name (`amod.v1.Tick`), checked on receipt.
+    prost_build::Config::new()
+        .enable_type_names()
+        .compile_fds(descriptors)?;
     Ok(())
 }

@@ -259,6 +259,7 @@ impl Validate for RegionVehicles {
     fn validate(&self) -> Result<(), ValidationError> {
         required(self.tick_seq, || "RegionVehicles.tick_seq".into())?;
         required(self.epoch, || "RegionVehicles.epoch".into())?;
+        required(self.fleet_size.into(), || "RegionVehicles.fleet_size".into())?;
         for (i, vehicle) in self.vehicles.iter().enumerate() {
             let field = |name: &str| format!("RegionVehicles.vehicles[{i}].{name}");
             required(vehicle.id.into(), || field("id"))?;
@@ -567,6 +568,7 @@ mod tests {
             epoch: EPOCH,
             tick_seq: 1,
             region: 2,
+            fleet_size: 10,
             vehicles: vec![VehicleState {
                 id: 1,
                 node: 5,
@@ -604,6 +606,7 @@ mod tests {
             epoch: EPOCH,
             tick_seq: 1,
             region: 0,
+            fleet_size: 10,
             vehicles: vec![VehicleState {
                 id: 1,
                 node: 5,

@@ -65,6 +65,7 @@ fn big_snapshot(seq: u64, epoch: u64, node: u64) -> RegionVehicles {
             })
             .collect(),
         epoch,
+        fleet_size: 24_000,
     }
 }
 
@@ -83,8 +84,8 @@ fn big_batch(seq: u64, epoch: u64, node: u64) -> TargetBatch {
     }
 }
 
-async fn put(session: &amod_bus::Session, key: String, message: &impl prost::Message) {
-    if let Err(e) = session.put(key, message.encode_to_vec()).await {
+async fn put<M: prost::Message + prost::Name>(session: &amod_bus::Session, key: String, message: &M) {
+    if let Err(e) = amod_bus::put(session, &key, message).await {
         eprintln!("put: {e}");
     }
 }

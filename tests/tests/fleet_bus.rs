@@ -98,9 +98,13 @@ async fn run_with_stand_in(
                 let epoch = amod_proto::decode::<amod_proto::v1::Tick>(&tick.payload().to_bytes())
                     .map_or(0, |t| t.epoch);
                 if rogue == Rogue::Garbage {
-                    // Not a TargetBatch at all, then one that names no tick.
-                    let _ = session.put(keys.region_targets(0), vec![0xff, 0x01]).await;
-                    let _ = session.put(keys.region_targets(0), Vec::<u8>::new()).await;
+                    // Tagged a TargetBatch but none at all, then one that
+                    // names no tick, then an untagged one.
+                    let tagged = amod_proto::encoding_of::<amod_proto::v1::TargetBatch>();
+                    let key = keys.region_targets(0);
+                    let _ = session.put(&key, vec![0xff, 0x01]).encoding(tagged.clone()).await;
+                    let _ = session.put(&key, Vec::<u8>::new()).encoding(tagged).await;
+                    let _ = session.put(&key, Vec::<u8>::new()).await;
                 } else {
                     let forged = amod_proto::v1::TargetBatch {
                         tick_seq: u64::MAX,
@@ -108,8 +112,7 @@ async fn run_with_stand_in(
                         targets: Vec::new(),
                         epoch,
                     };
-                    let bytes = prost::Message::encode_to_vec(&forged);
-                    let _ = session.put(keys.region_targets(0), bytes).await;
+                    let _ = amod_bus::put(&session, &keys.region_targets(0), &forged).await;
                 }
             }
         });
@@ -233,6 +236,7 @@ async fn invalid_messages_are_dropped_counted_and_never_applied() {
     );
     assert!(stats.rejected.keys().any(|k| k.contains("does not decode")));
     assert!(stats.rejected.keys().any(|k| k.contains("missing field")));
+    assert!(stats.rejected.keys().any(|k| k.contains("untagged")));
     // The stand-in sends no targets: nothing was applied, nobody relocated.
     assert_eq!(stats.targets_applied, 0);
     assert_eq!(sim.metrics().coverage_m, 0.0);

@@ -15,6 +15,7 @@ use amod_bus::{Session, Shutdown};
 use amod_proto::Keys;
 use amod_proto::v1::{RegionVehicles, SolverStatus, TargetBatch, Tick, TransferPlan};
 use sim_driver::run::{self as runs, Policy, RunReport, Warmup};
+use support::Forged;
 
 /// Listens to the run's clock and, at a few of its ticks, publishes one
 /// forged message each, until `stop`.
@@ -30,7 +31,7 @@ fn spawn_forger(session: Session, keys: Keys, regions: u32, stop: Shutdown) {
                     epoch: amod_bus::new_epoch(),
                     ..*tick
                 };
-                vec![(keys.clock(), prost::Message::encode_to_vec(&forged))]
+                vec![Forged::new(keys.clock(), &forged)]
             }
             // A plan of another run that would send everybody from 0 to 1.
             7 => {
@@ -50,7 +51,7 @@ fn spawn_forger(session: Session, keys: Keys, regions: u32, stop: Shutdown) {
                     epoch: amod_bus::new_epoch(),
                     ..Default::default()
                 };
-                vec![(keys.plan(), prost::Message::encode_to_vec(&plan))]
+                vec![Forged::new(keys.plan(), &plan)]
             }
             // Snapshots far in the future, of this run.
             9 => {
@@ -59,9 +60,11 @@ fn spawn_forger(session: Session, keys: Keys, regions: u32, stop: Shutdown) {
                     region: 1,
                     vehicles: Vec::new(),
                     epoch,
+                    fleet_size: 300,
                 };
-                let bytes = prost::Message::encode_to_vec(&snapshot);
-                vec![(keys.region_vehicles(1), bytes); 3]
+                (0..3)
+                    .map(|_| Forged::new(keys.region_vehicles(1), &snapshot))
+                    .collect()
             }
             // A batch for the last tick there can be, of this run.
             11 => {
@@ -71,10 +74,7 @@ fn spawn_forger(session: Session, keys: Keys, regions: u32, stop: Shutdown) {
                     targets: Vec::new(),
                     epoch,
                 };
-                vec![(
-                    keys.region_targets(2),
-                    prost::Message::encode_to_vec(&batch),
-                )]
+                vec![Forged::new(keys.region_targets(2), &batch)]
             }
             _ => Vec::new(),
         }

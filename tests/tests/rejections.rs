@@ -25,7 +25,10 @@ async fn a_node_s_refusals_are_in_the_run_s_report_by_role() {
         let key = keys.region_vehicles(0);
         tokio::spawn(async move {
             loop {
-                let _ = session.put(&key, vec![0xff, 0x01]).await;
+                let _ = session
+                    .put(&key, vec![0xff, 0x01])
+                    .encoding(amod_proto::encoding_of::<amod_proto::v1::RegionVehicles>())
+                    .await;
                 tokio::select! {
                     _ = tokio::time::sleep(std::time::Duration::from_millis(20)) => {}
                     _ = rogue_stop.wait() => return,

@@ -19,6 +19,7 @@ use sim_driver::run::{self as runs, Policy, RunReport, Warmup};
 
 #[allow(dead_code, unused_imports)]
 mod support;
+use support::Forged;
 
 /// Kills the processes when the test ends, whatever happens.
 struct Processes(Vec<Child>);
@@ -144,7 +145,6 @@ impl Drop for Deployment {
 /// far ahead, all with the run's epoch.
 fn spawn_intruder(session: Session, keys: Keys, node: u64, stop: Shutdown) {
     support::forge_on_every_tick(session, keys, stop, move |keys, tick| {
-        use prost::Message as _;
         let batch = TargetBatch {
             tick_seq: tick.seq,
             region: 0,
@@ -178,9 +178,9 @@ fn spawn_intruder(session: Session, keys: Keys, node: u64, stop: Shutdown) {
             ..*tick
         };
         vec![
-            (keys.region_targets(0), batch.encode_to_vec()),
-            (keys.plan(), plan.encode_to_vec()),
-            (keys.clock(), ahead.encode_to_vec()),
+            Forged::new(keys.region_targets(0), &batch),
+            Forged::new(keys.plan(), &plan),
+            Forged::new(keys.clock(), &ahead),
         ]
     });
 }

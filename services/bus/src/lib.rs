@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
-use amod_proto::{Validate, ValidationError};
+use amod_proto::{Name, Validate, ValidationError, encoding_of};
 use prost::Message;
 use tokio::sync::{mpsc, watch};
 
@@ -23,7 +23,10 @@ pub use assembler::{Assembler, Next, Refused, Slot};
 pub use clock::{
     Clock, ClockArgs, ClockError, MAX_LAG_TICKS, MAX_SKEW_TICKS, OFF_CLOCK, WallClock, unix_now_s,
 };
-pub use node::{NodeArgs, NodeContext, NodeSetup, node_main, on_known_nodes};
+pub use node::{
+    NodeArgs, NodeContext, NodeSetup, VEHICLE_ELSEWHERE, VEHICLE_ID_TWICE, VEHICLE_ID_UNKNOWN,
+    drop_misfiled_vehicles, node_main, on_known_nodes,
+};
 pub use presence::{Presence, PresenceChange, alive_now, declare_alive, wait_alive};
 pub use report_rejections::{REPORT_EVERY, RejectionReporter};
 pub use run_end::Runs;
@@ -270,10 +273,12 @@ impl Publisher {
         Ok(Self { inner, key })
     }
 
-    /// Encodes and publishes `message`.
-    pub async fn put<M: Message>(&self, message: &M) -> Result<(), BusError> {
+    /// Encodes and publishes `message`, tagged with its name
+    /// ([`encoding_of`]).
+    pub async fn put<M: Message + Name>(&self, message: &M) -> Result<(), BusError> {
         self.inner
             .put(message.encode_to_vec())
+            .encoding(encoding_of::<M>())
             .await
             .map_err(zenoh_error(format!("publishing on {}", self.key)))
     }
@@ -284,10 +289,16 @@ impl Publisher {
     }
 }
 
-/// Publishes `message` on `key` once, without declaring a publisher.
-pub async fn put<M: Message>(session: &Session, key: &str, message: &M) -> Result<(), BusError> {
+/// Publishes `message` on `key` once, without declaring a publisher,
+/// tagged with its name ([`encoding_of`]).
+pub async fn put<M: Message + Name>(
+    session: &Session,
+    key: &str,
+    message: &M,
+) -> Result<(), BusError> {
     session
         .put(key, message.encode_to_vec())
+        .encoding(encoding_of::<M>())
         .await
         .map_err(zenoh_error(format!("publishing on {key}")))
 }
@@ -354,7 +365,7 @@ pub struct Subscription<M> {
     _subscriber: zenoh::pubsub::Subscriber<()>,
 }
 
-impl<M: Message + Default + Validate + Send + 'static> Subscription<M> {
+impl<M: Message + Name + Default + Validate + Send + 'static> Subscription<M> {
     /// Subscribes to `key` (may contain wildcards).
     pub async fn new(
         session: &Session,
@@ -369,6 +380,12 @@ impl<M: Message + Default + Validate + Send + 'static> Subscription<M> {
                 // Full before decoding: a flood costs no decoding either.
                 if sender.capacity() == 0 {
                     queue_full(&rejections, key);
+                    return;
+                }
+                let encoding = std::borrow::Cow::from(sample.encoding());
+                if let Err(error) = amod_proto::identity::check::<M>(&encoding) {
+                    tracing::debug!(key, %error, "dropped a sample of another message type");
+                    rejections.count(format!("{}: {}", key_part(key), error.short()));
                     return;
                 }
                 let bytes = sample.payload().to_bytes();

@@ -180,11 +180,16 @@ impl RegionNode {
         self.drain()
     }
 
-    /// The snapshot of the region's vehicles.
-    pub fn on_snapshot(&mut self, snapshot: RegionVehicles) -> Vec<Output> {
+    /// The snapshot of the region's vehicles; vehicles it must not hold
+    /// (an id above the fleet's size or named twice, a next node in another
+    /// region) are dropped and counted, the others kept.
+    pub fn on_snapshot(&mut self, mut snapshot: RegionVehicles) -> Vec<Output> {
         if let Err(reason) = self.check_snapshot(&snapshot) {
             self.reject(format!("region/{}/vehicles: {reason}", self.config.region));
             return Vec::new();
+        }
+        for reason in amod_bus::drop_misfiled_vehicles(&self.city, &mut snapshot) {
+            self.reject(format!("region/{}/vehicles: {reason}", self.config.region));
         }
         if self.retired {
             return Vec::new();

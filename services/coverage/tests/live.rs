@@ -127,6 +127,7 @@ async fn a_missing_plan_does_not_stall_the_region_node_in_live_mode() {
         async move {
             let snapshot = RegionVehicles {
                 epoch: common::epoch(),
+                fleet_size: 100,
                 tick_seq: seq,
                 region: REGION,
                 vehicles,
@@ -202,6 +203,7 @@ async fn a_node_started_mid_step_reports_only_whole_steps() {
     for (seq, upper_step) in [(5, 0), (6, 1), (7, 0), (8, 2)] {
         let snapshot = RegionVehicles {
             epoch: common::epoch(),
+            fleet_size: 100,
             tick_seq: seq,
             region: REGION,
             vehicles: Vec::new(),

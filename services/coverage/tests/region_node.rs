@@ -55,6 +55,7 @@ fn snapshot(city: &City, seq: u64) -> RegionVehicles {
     });
     RegionVehicles {
         epoch: common::epoch(),
+        fleet_size: 100,
         tick_seq: seq,
         region: REGION,
         vehicles,
@@ -333,4 +334,58 @@ fn in_live_mode_a_lost_tick_message_spoils_its_step_report() {
         4,
         "step 3: two ticks, two each"
     );
+}
+
+#[test]
+fn misfiled_vehicles_are_refused_counted_and_never_reported() {
+    let city = city();
+    let rejections = Rejections::default();
+    let config = common::config("unit".into(), false);
+    let mut node = RegionNode::new(city.clone(), config, rejections.clone()).expect("region 0");
+    assert_eq!(batches(&feed(&mut node, &city, tick(1, 0, true))).len(), 1);
+    let mut misfiled = snapshot(&city, 2);
+    let idle = |id: u32, node: u64, next_node: u64| VehicleState {
+        id,
+        node,
+        next_node,
+        eta_s: 5.0,
+        status: VehicleStatus::Idle as i32,
+        newly_empty: false,
+        target_node: 0,
+    };
+    // Heads for region 1: it belongs in region 1's snapshot.
+    misfiled
+        .vehicles
+        .push(idle(12, osm(&city, REGION, 4), osm(&city, 1, 0)));
+    // Not one of the fleet's ids (1..=100).
+    let here = osm(&city, REGION, 5);
+    misfiled.vehicles.push(idle(100_000, here, here));
+    // Vehicle 5 a second time: neither copy can be trusted.
+    let again = misfiled.vehicles[4];
+    assert_eq!(again.id, 5);
+    misfiled.vehicles.push(again);
+    let mut out = node.on_snapshot(misfiled);
+    out.extend(node.on_events(events(&city, 2)));
+    out.extend(node.on_tick(tick(2, 1, true)));
+    let report = reports(&out);
+    assert_eq!(report.len(), 1);
+    assert_eq!(
+        report[0].empty_vehicles, 9,
+        "the ten idle vehicles but vehicle 5; none of the misfiled"
+    );
+    let batch = batches(&out);
+    assert_eq!(batch.len(), 1);
+    assert!(
+        batch[0]
+            .targets
+            .iter()
+            .all(|t| ![5, 12, 100_000].contains(&t.vehicle_id)),
+        "{:?}",
+        batch[0].targets
+    );
+    let counts = rejections.snapshot();
+    let count = |reason: &str| counts.get(&format!("region/0/vehicles: {reason}")).copied();
+    assert_eq!(count(amod_bus::VEHICLE_ELSEWHERE), Some(1), "{counts:?}");
+    assert_eq!(count(amod_bus::VEHICLE_ID_UNKNOWN), Some(1), "{counts:?}");
+    assert_eq!(count(amod_bus::VEHICLE_ID_TWICE), Some(2), "{counts:?}");
 }

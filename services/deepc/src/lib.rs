@@ -25,11 +25,12 @@
 
 mod args;
 pub mod data;
+mod files;
 mod planner;
 mod solve;
 
 pub use args::Args;
-pub use planner::{Action, Planner};
+pub use planner::{Action, FORECAST_GRACE, Notice, Planner};
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -362,6 +363,14 @@ pub fn random_ratios(rng: &mut impl Rng, regions: usize) -> Vec<f64> {
     theta
 }
 
+/// Sleeps until `at`, or for ever without one.
+async fn sleep_until_some(at: Option<tokio::time::Instant>) {
+    match at {
+        Some(at) => tokio::time::sleep_until(at).await,
+        None => std::future::pending().await,
+    }
+}
+
 /// Runs the node until `shutdown`; returns what it recorded.
 pub async fn run(
     session: Session,
@@ -398,26 +407,11 @@ pub async fn run(
         PlannerMode::Random => None,
     };
     if let (Some(path), PlannerMode::Deepc(settings)) = (&instances_file, &config.mode) {
-        // A new record for every run of the node, headed by the model's
-        // sizes and weights (the data is the node's --data file).
-        let (dims, weights) = (settings.model.dims(), settings.model.weights());
-        let header = serde_json::json!({
-            "format": INSTANCES_FORMAT,
-            "version": 1,
-            "dims": { "regions": dims.regions, "t_ini": dims.t_ini, "horizon": dims.horizon },
-            "weights": {
-                "alpha": weights.alpha, "q": weights.q, "r": weights.r,
-                "lambda_g": weights.lambda_g, "lambda_y": weights.lambda_y,
-            },
-        });
-        std::fs::write(path, format!("{header}\n")).map_err(|source| PlannerError::Record {
-            path: path.clone(),
-            source,
-        })?;
+        files::start_instances(path, settings)?;
     }
     let window = window_file
         .as_deref()
-        .and_then(|path| load_window(path, &config.fleet))
+        .and_then(|path| files::load_window(path, &config.fleet))
         .unwrap_or_default();
     let fresh_config = config.clone();
     let mut planner = Planner::new(config, window, rejections.clone());
@@ -425,6 +419,8 @@ pub async fn run(
     // Latency: from the last report in to the plan out.
     let mut last_report = std::time::Instant::now();
     let mut latencies: Vec<(u64, u64)> = Vec::new();
+    // The step whose plan waits for its forecast, and until when.
+    let mut forecast_wait: Option<(u64, tokio::time::Instant)> = None;
     loop {
         // Only the run served is taken in hand; the first message of a new
         // one starts the planner afresh with an empty past (the model is
@@ -480,6 +476,11 @@ pub async fn run(
                 admit!(forecast.message.epoch, "forecast");
                 planner.take_forecast(forecast.message);
             }
+            _ = sleep_until_some(forecast_wait.map(|(_, at)| at)) => {
+                if let Some((step, _)) = forecast_wait.take() {
+                    planner.give_up_forecast(step);
+                }
+            }
             _ = shutdown.wait() => break,
         }
         reporter.publish(runs.epoch(), last).await;
@@ -500,7 +501,7 @@ pub async fn run(
                     }
                     Action::SaveWindow(window) => {
                         if let Some(path) = &window_file {
-                            save_window(
+                            files::save_window(
                                 path,
                                 &Window {
                                     epoch: runs.epoch(),
@@ -511,12 +512,18 @@ pub async fn run(
                     }
                     Action::RecordInstance(instance) => {
                         if let Some(path) = &instances_file {
-                            append_instance(path, &instance);
+                            files::append_instance(path, &instance);
                         }
                     }
+                    Action::Warn(notice) => tracing::warn!("{notice}"),
                 }
             }
         }
+        forecast_wait = match (planner.awaiting_forecast(), forecast_wait) {
+            (Some(step), Some((waited, at))) if waited == step => Some((step, at)),
+            (Some(step), _) => Some((step, tokio::time::Instant::now() + FORECAST_GRACE)),
+            (None, _) => None,
+        };
     }
     let mut output = planner.into_output();
     let mut sorted: Vec<u64> = latencies.iter().map(|&(_, us)| us).collect();
@@ -532,43 +539,6 @@ pub async fn run(
     }
     output.plan_latency_us = latencies;
     Ok(output)
-}
-
-/// The window saved in `path` for `fleet`, if there is one.
-fn load_window(path: &std::path::Path, fleet: &str) -> Option<Window> {
-    let window = std::fs::read_to_string(path)
-        .ok()
-        .and_then(|t| serde_json::from_str::<Window>(&t).ok())
-        .filter(|w| w.fleet == fleet)?;
-    tracing::info!(last_step = window.last_step, path = %path.display(), "resuming from the saved window");
-    Some(window)
-}
-
-/// Saves `window` into `path` (written aside, then renamed: a crash never
-/// leaves half a file).
-fn save_window(path: &std::path::Path, window: &Window) {
-    let tmp = path.with_extension("tmp");
-    let written = serde_json::to_string(window)
-        .map_err(std::io::Error::other)
-        .and_then(|text| std::fs::write(&tmp, text))
-        .and_then(|()| std::fs::rename(&tmp, path));
-    if let Err(e) = written {
-        tracing::warn!(path = %path.display(), error = %e, "cannot save the window");
-    }
-}
-
-/// Appends `instance` to the record at `path` as one JSON line.
-fn append_instance(path: &std::path::Path, instance: &Instance) {
-    use std::io::Write;
-    let written = serde_json::to_string(instance)
-        .map_err(std::io::Error::other)
-        .and_then(|line| {
-            let mut file = std::fs::OpenOptions::new().append(true).open(path)?;
-            writeln!(file, "{line}")
-        });
-    if let Err(e) = written {
-        tracing::warn!(path = %path.display(), error = %e, "cannot record the instance");
-    }
 }
 
 #[cfg(test)]

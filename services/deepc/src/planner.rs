@@ -28,7 +28,69 @@ pub enum Action {
     /// Append the DeePC instance just solved to the instance record
     /// ([`DeepcSettings::instances_file`](crate::DeepcSettings)).
     RecordInstance(Box<crate::Instance>),
+    /// Say at WARN what keeps the planner from planning as it should.
+    Warn(Notice),
 }
+
+/// What keeps DeePC from planning: said once at WARN, never silent.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Notice {
+    /// The plan for `step` was made without a forecast (nobody moves): the
+    /// `DemandForecast` with `step` = `step` never came. `held` names the
+    /// steps of the forecasts that did come and wait unused.
+    ForecastMissing {
+        /// The step planned.
+        step: u64,
+        /// Steps of the forecasts held.
+        held: Vec<u64>,
+    },
+    /// DeePC has fewer than `T_ini` past steps: the plan for `step` (and
+    /// every one until the past is full) moves nobody.
+    PastTooShort {
+        /// The step planned.
+        step: u64,
+        /// Past steps recorded.
+        have: usize,
+        /// `T_ini`.
+        need: usize,
+    },
+}
+
+impl std::fmt::Display for Notice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::ForecastMissing { step, held } => {
+                write!(
+                    f,
+                    "no DemandForecast with step = {step} came on `forecast`: the plan for step {step} \
+                     moves nobody (status FAILED). A forecast's step is the first step it predicts, \
+                     the tick's upper_step + 1 (docs/protocol.md)"
+                )?;
+                if !held.is_empty() {
+                    write!(f, "; forecasts held for steps {held:?} only")?;
+                }
+                write!(
+                    f,
+                    ". Without a forecaster, start amod-deepc with --history-forecast"
+                )
+            }
+            Self::PastTooShort { step, have, need } => write!(
+                f,
+                "DeePC has {have} of the T_ini = {need} past upper steps it plans from: the plan \
+                 for step {step} moves nobody (status FAILED), and so will every plan until {need} \
+                 steps are recorded. A fleet gives them with its warm-up: Tick.warmup = true for \
+                 the run's first T_ini upper steps (docs/protocol.md); or a gap in the steps \
+                 started the past again"
+            ),
+        }
+    }
+}
+
+/// How long the node waits, after a step's reports are all in, for the
+/// forecast its plan needs before it plans without one (nobody moves) and
+/// says so: the fleet publishes the forecast before the tick whose reports
+/// complete the step, so it is late only when it does not come.
+pub const FORECAST_GRACE: std::time::Duration = std::time::Duration::from_secs(5);
 
 /// The region reports of one upper step.
 #[derive(Debug, Default)]
@@ -60,6 +122,10 @@ pub struct Planner {
     /// live mode can a report or a forecast be lost for good.
     live: bool,
     output: PlannerOutput,
+    /// The step to plan without its forecast (the wait for it given up).
+    forecast_given_up: Option<u64>,
+    /// The short past has been said (again once the past was full).
+    said_short_past: bool,
     /// The active-set solver's warm start, from step to step.
     warm: amod_deepc_core::WarmStart,
     rejections: Rejections,
@@ -81,6 +147,8 @@ impl Planner {
                 fallbacks: 0,
             },
             warm: amod_deepc_core::WarmStart::default(),
+            forecast_given_up: None,
+            said_short_past: false,
             steps: Assembler::after(window.last_step),
             forecasts: BTreeMap::new(),
             warmup_at: BTreeMap::new(),
@@ -242,13 +310,42 @@ impl Planner {
             _ => None,
         };
         // DeePC needs the forecast of the next steps (live: a lost forecast
-        // gives a failed plan, everybody stays).
+        // gives a failed plan, everybody stays; lockstep: the node gives the
+        // wait up after FORECAST_GRACE, `give_up_forecast`).
         let published = deepc.is_some_and(|d| d.forecast == ForecastSource::Published);
-        if published && !self.forecasts.contains_key(&step.saturating_add(1)) && !overtaken {
+        let next = step.saturating_add(1);
+        if published
+            && !self.forecasts.contains_key(&next)
+            && !overtaken
+            && self.forecast_given_up != Some(next)
+        {
             return None;
         }
         let reports = self.steps.take(step)?;
         Some(self.plan_step(step, &reports.by_region, warmup))
+    }
+
+    /// The step whose plan waits now for its forecast, and for nothing
+    /// else (its reports are in, DeePC plans it from a published forecast).
+    pub fn awaiting_forecast(&self) -> Option<u64> {
+        let (step, reports) = self.steps.oldest()?;
+        let warmup = *self.warmup_at.range(step..).next()?.1;
+        let published = matches!(&self.config.mode, PlannerMode::Deepc(d)
+            if d.forecast == ForecastSource::Published && !warmup);
+        let next = step.saturating_add(1);
+        (reports.is_complete()
+            && published
+            && !self.config.warmup_only
+            && !self.forecasts.contains_key(&next)
+            && self.forecast_given_up != Some(next))
+        .then_some(next)
+    }
+
+    /// Gives up waiting for the forecast of `step`: the next
+    /// [`next_actions`](Self::next_actions) plans it without one (nobody
+    /// moves) and says so ([`Notice::ForecastMissing`]).
+    pub fn give_up_forecast(&mut self, step: u64) {
+        self.forecast_given_up = Some(step);
     }
 
     /// Records step `step` from its reports and plans step `step + 1`.
@@ -304,13 +401,33 @@ impl Planner {
             PlannerMode::Random => None,
         };
         let mut instance = None;
+        let mut notices = Vec::new();
         // Whether u_next is a solver's answer (not θ · e of a random plan).
         let solved = deepc.is_some();
         let parts = match deepc {
             None => random_plan(self.seed, next, &e),
             Some(settings) => {
+                if window.past.len() < settings.t_ini {
+                    if !std::mem::replace(&mut self.said_short_past, true) {
+                        notices.push(Notice::PastTooShort {
+                            step: next,
+                            have: window.past.len(),
+                            need: settings.t_ini,
+                        });
+                    }
+                } else {
+                    self.said_short_past = false;
+                }
                 let forecast = match settings.forecast {
-                    ForecastSource::Published => self.forecasts.remove(&next).unwrap_or_default(),
+                    ForecastSource::Published => {
+                        self.forecasts.remove(&next).unwrap_or_else(|| {
+                            notices.push(Notice::ForecastMissing {
+                                step: next,
+                                held: self.forecasts.keys().copied().collect(),
+                            });
+                            DemandForecast::default()
+                        })
+                    }
                     ForecastSource::History => {
                         crate::history_forecast(&window.past, r, settings.horizon, next)
                     }
@@ -369,7 +486,9 @@ impl Planner {
             solve_us: parts.solve_us,
         });
         window.next_u = Some((parts.u, e));
-        let mut actions = vec![Action::Publish(plan), Action::SaveWindow(window.clone())];
+        self.forecast_given_up = None;
+        let mut actions: Vec<Action> = notices.into_iter().map(Action::Warn).collect();
+        actions.extend([Action::Publish(plan), Action::SaveWindow(window.clone())]);
         actions.extend(instance.map(Action::RecordInstance));
         actions
     }

@@ -108,11 +108,14 @@ impl LpNode {
     pub fn on_snapshot(
         &mut self,
         key_region: Option<u32>,
-        snapshot: RegionVehicles,
+        mut snapshot: RegionVehicles,
     ) -> Vec<TargetBatch> {
         if let Err(reason) = self.check_snapshot(key_region, &snapshot) {
             self.reject(format!("region/*/vehicles: {reason}"));
             return Vec::new();
+        }
+        for reason in amod_bus::drop_misfiled_vehicles(&self.city, &mut snapshot) {
+            self.reject(format!("region/*/vehicles: {reason}"));
         }
         let regions = self.regions;
         match self.incoming.slot(snapshot.tick_seq) {

@@ -56,6 +56,7 @@ fn snapshots(city: &City, seq: u64, vehicles: &[(u32, VehicleState)]) -> Vec<Reg
     (0..city.partition.count() as u32)
         .map(|region| RegionVehicles {
             epoch: EPOCH,
+            fleet_size: 1000,
             tick_seq: seq,
             region,
             vehicles: vehicles

@@ -63,6 +63,7 @@ pub fn snapshots(sim: &Simulator, tick: &v1::Tick) -> Vec<v1::RegionVehicles> {
             region,
             vehicles: Vec::new(),
             epoch: tick.epoch,
+            fleet_size: sim.vehicles().len() as u32,
         })
         .collect();
     for (i, v) in sim.vehicles().iter().enumerate() {

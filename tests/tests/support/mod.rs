@@ -138,16 +138,33 @@ pub async fn embedded_and_processes(
     (embedded, processes)
 }
 
+/// One forged publication: key, bytes, the Zenoh encoding it is tagged with.
+pub struct Forged {
+    key: String,
+    bytes: Vec<u8>,
+    encoding: String,
+}
+
+impl Forged {
+    /// `message` on `key`, tagged with its own name like every real one:
+    /// the forgery passes the identity check and meets the deeper ones.
+    pub fn new<M: prost::Message + prost::Name>(key: String, message: &M) -> Self {
+        Self {
+            key,
+            bytes: message.encode_to_vec(),
+            encoding: amod_proto::encoding_of::<M>(),
+        }
+    }
+}
+
 /// A peer that follows the run's clock on `session` and, at each tick,
-/// publishes what `forge` makes of it (key, encoded message), until `stop`
-/// fires: the forgers and intruders of the tests.
+/// publishes what `forge` makes of it, until `stop` fires: the forgers
+/// and intruders of the tests.
 pub fn forge_on_every_tick(
     session: amod_bus::Session,
     keys: amod_proto::Keys,
     mut stop: Shutdown,
-    mut forge: impl FnMut(&amod_proto::Keys, &amod_proto::v1::Tick) -> Vec<(String, Vec<u8>)>
-    + Send
-    + 'static,
+    mut forge: impl FnMut(&amod_proto::Keys, &amod_proto::v1::Tick) -> Vec<Forged> + Send + 'static,
 ) {
     tokio::spawn(async move {
         let Ok(clock) = session.declare_subscriber(keys.clock()).await else {
@@ -162,8 +179,11 @@ pub fn forge_on_every_tick(
             else {
                 continue;
             };
-            for (key, bytes) in forge(&keys, &tick) {
-                let _ = session.put(key, bytes).await;
+            for forged in forge(&keys, &tick) {
+                let _ = session
+                    .put(forged.key, forged.bytes)
+                    .encoding(forged.encoding)
+                    .await;
             }
         }
     });
