@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use amod_bus::{Rejections, Shutdown, Subscription, ZenohArgs};
 use amod_deepc::data::Step;
-use amod_deepc::{Action, DeepcSettings, Planner, PlannerConfig, PlannerMode, Window};
+use amod_deepc::{Action, DeepcSettings, Notice, Planner, PlannerConfig, PlannerMode, Window};
 use amod_deepc_core::{Dims, Model, Sample, Weights};
 use amod_proto::Keys;
 use amod_proto::v1::{DemandForecast, RegionReport, SolverStatus, Tick, TransferPlan};
@@ -284,6 +284,124 @@ fn a_lost_forecast_gives_a_failed_plan_in_live_mode_only() {
             );
         }
     }
+}
+
+fn planner_config(data: &[Step], forecast: amod_deepc::ForecastSource) -> PlannerConfig {
+    PlannerConfig {
+        fleet: "unit".into(),
+        regions: R,
+        scenario: "test".into(),
+        step_s: 600.0,
+        mode: PlannerMode::Deepc(DeepcSettings {
+            forecast,
+            ..settings(data, None)
+        }),
+        warmup_only: false,
+        wall_clock: None,
+    }
+}
+
+fn notices(actions: &[Action]) -> Vec<Notice> {
+    actions
+        .iter()
+        .filter_map(|a| match a {
+            Action::Warn(n) => Some(n.clone()),
+            _ => None,
+        })
+        .collect()
+}
+
+/// A forecast numbered by the tick's upper step (one too low) used to stall
+/// a lockstep run for good without a word (issue 15, defect 2): the node
+/// now says which forecast it waits for, gives the wait up, and plans that
+/// step without one (nobody moves), so the run goes on.
+#[test]
+fn a_forecast_one_step_off_is_named_and_its_wait_given_up() {
+    let data = steps(300);
+    let config = planner_config(&data, amod_deepc::ForecastSource::Published);
+    let window = Window {
+        epoch: common::epoch(),
+        fleet: "unit".into(),
+        last_step: 10,
+        past: data[100..104].to_vec(),
+        next_u: Some((data[104].u.clone(), data[104].e.clone())),
+    };
+    let mut planner = Planner::new(config, window, Rejections::default());
+    // The forecast of the integrator: numbered 11, the tick's upper_step.
+    let off_by_one = DemandForecast {
+        epoch: common::epoch(),
+        step: 11,
+        regions: R as u32,
+        horizon: 3,
+        requests_from: vec![5.0; 3 * R],
+        requests_to: vec![5.0; 3 * R],
+    };
+    planner.on_forecast(off_by_one);
+    planner.on_tick(&common::upper_tick(11, true));
+    planner.on_report(Some(0), common::report(11, 0, 10));
+    let actions = planner.on_report(Some(1), common::report(11, 1, 10));
+    assert!(actions.is_empty(), "the plan waits for the forecast of step 12");
+    assert_eq!(planner.awaiting_forecast(), Some(12));
+    planner.give_up_forecast(12);
+    let actions = planner.next_actions().unwrap_or_default();
+    let said = notices(&actions);
+    assert_eq!(
+        said,
+        [Notice::ForecastMissing {
+            step: 12,
+            held: vec![11]
+        }]
+    );
+    let text = said[0].to_string();
+    assert!(text.contains("upper_step + 1"), "{text}");
+    assert!(text.contains("--history-forecast"), "{text}");
+    let plan = actions
+        .iter()
+        .find_map(|a| match a {
+            Action::Publish(p) => Some(p),
+            _ => None,
+        })
+        .unwrap_or_else(|| panic!("no plan in {actions:?}"));
+    assert_eq!((plan.step, plan.status), (12, SolverStatus::Failed as i32));
+    assert_eq!(planner.awaiting_forecast(), None, "nothing left to wait for");
+}
+
+/// A run without warm-up: DeePC has no past, and every plan failed without
+/// a word (issue 15, defect 3). It now says once what it lacks, and plans
+/// as soon as T_ini steps are recorded.
+#[test]
+fn a_run_without_warm_up_is_told_what_deepc_lacks() {
+    let data = steps(300);
+    let config = planner_config(&data, amod_deepc::ForecastSource::History);
+    let mut planner = Planner::new(config, Window::default(), Rejections::default());
+    let mut said = Vec::new();
+    let mut statuses = Vec::new();
+    for step in 1..=6 {
+        planner.on_tick(&common::upper_tick(step, true));
+        planner.on_report(Some(0), common::report(step, 0, 10));
+        let actions = planner.on_report(Some(1), common::report(step, 1, 12));
+        said.extend(notices(&actions));
+        statuses.extend(actions.iter().filter_map(|a| match a {
+            Action::Publish(p) => Some(p.status),
+            _ => None,
+        }));
+    }
+    assert_eq!(
+        said,
+        [Notice::PastTooShort {
+            step: 2,
+            have: 1,
+            need: 4
+        }],
+        "said once, at the first plan"
+    );
+    assert!(said[0].to_string().contains("Tick.warmup"), "{}", said[0]);
+    let failed = SolverStatus::Failed as i32;
+    assert_eq!(statuses[..3], [failed; 3], "steps 2..=4: no past yet");
+    assert!(
+        statuses[3..].iter().all(|&s| s != failed),
+        "planned once T_ini steps are recorded: {statuses:?}"
+    );
 }
 
 /// With an instance record asked for, every DeePC step also hands out the
