@@ -349,6 +349,31 @@ const DOWN_GRACE: Duration = Duration::from_millis(20);
 /// it look stale.
 const NOT_ISSUED: &str = "for a tick not issued yet";
 
+/// How a live fleet at tick `now` takes a batch answering tick `answered`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum LiveBatch {
+    /// For a tick not issued yet (one tick of slack: nodes on their own
+    /// clocks may tick a moment before the fleet does): refused and counted.
+    NotIssued,
+    /// Computed from a snapshot more than [`LIVE_SILENCE_TICKS`] ticks old
+    /// (five minutes of the paper's time): its vehicles have moved on, and
+    /// the fleet counts its node as silent by then. Stale, not applied.
+    TooOld,
+    /// To be applied (if it is its region's newest).
+    Fresh,
+}
+
+/// The age rule of a live fleet for a batch answering tick `answered`.
+pub(crate) fn live_batch_age(answered: u64, now: u64) -> LiveBatch {
+    if answered > now.saturating_add(1) {
+        LiveBatch::NotIssued
+    } else if now.saturating_sub(answered) > LIVE_SILENCE_TICKS {
+        LiveBatch::TooOld
+    } else {
+        LiveBatch::Fresh
+    }
+}
+
 /// Live mode: applies every region batch that came since the last tick,
 /// the newest of each expected region once (older or repeated ones are
 /// stale); `applied` says whether targets are applied at this tick at all.
@@ -374,10 +399,17 @@ pub(crate) fn take_live_regions(
         // forged or from another run, and taken it would make every real
         // batch after it look stale. One tick of slack: nodes on their own
         // clocks may tick a moment before the fleet does.
-        if batch.tick_seq > tick.seq.saturating_add(1) {
-            bus.rejections
-                .count(format!("region/{region}/targets: {NOT_ISSUED}"));
-            continue;
+        match live_batch_age(batch.tick_seq, tick.seq) {
+            LiveBatch::NotIssued => {
+                bus.rejections
+                    .count(format!("region/{region}/targets: {NOT_ISSUED}"));
+                continue;
+            }
+            LiveBatch::TooOld => {
+                stats.stale_messages += 1;
+                continue;
+            }
+            LiveBatch::Fresh => {}
         }
         // Answers to ticks before control, or to warm-up ticks from nodes
         // the policy lacks, trail in and are ignored.
@@ -484,6 +516,17 @@ pub(crate) async fn lp_answer(
                 if received.message.tick_seq < bus.first_window {
                     continue;
                 }
+                match live_batch_age(received.message.tick_seq, tick.seq) {
+                    LiveBatch::NotIssued => {
+                        bus.rejections.count(format!("lp/targets: {NOT_ISSUED}"));
+                        continue;
+                    }
+                    LiveBatch::TooOld => {
+                        stats.stale_messages += 1;
+                        continue;
+                    }
+                    LiveBatch::Fresh => {}
+                }
                 match wire::commands(sim, None, &received.message) {
                     Ok(commands) => latest = Some(commands),
                     Err(reason) => bus.rejections.count(format!("lp/targets: {reason}")),
@@ -492,4 +535,25 @@ pub(crate) async fn lp_answer(
         }
     }
     Ok(latest)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_live_fleet_applies_batches_up_to_ten_ticks_old() {
+        // The usual answer comes for the tick before (or this one).
+        assert_eq!(live_batch_age(99, 100), LiveBatch::Fresh);
+        assert_eq!(live_batch_age(100, 100), LiveBatch::Fresh);
+        assert_eq!(live_batch_age(101, 100), LiveBatch::Fresh);
+        // A late one, up to LIVE_SILENCE_TICKS.
+        assert_eq!(live_batch_age(90, 100), LiveBatch::Fresh);
+        // Older: computed from positions more than five minutes old.
+        assert_eq!(live_batch_age(89, 100), LiveBatch::TooOld);
+        assert_eq!(live_batch_age(1, 100), LiveBatch::TooOld);
+        // Ahead of the fleet's clock: forged or of another run.
+        assert_eq!(live_batch_age(102, 100), LiveBatch::NotIssued);
+        assert_eq!(live_batch_age(u64::MAX, 100), LiveBatch::NotIssued);
+    }
 }
