@@ -4,6 +4,7 @@
 
 pub mod collect;
 pub mod experiment;
+pub mod export;
 pub mod figures;
 pub mod launch;
 pub mod network_report;

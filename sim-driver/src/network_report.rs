@@ -102,6 +102,10 @@ pub struct NetworkReport {
     pub od_fallback_cells: usize,
     /// OD cell pairs kept (`demand.od_ends = "cell"`; 0 otherwise).
     pub od_cell_pairs: usize,
+    /// The travel times are the network file's own (`travel_time` on every
+    /// edge): no speed model or calibration made them, and `speed_kmh` and
+    /// `speed_factor` do not apply.
+    pub fixed_travel_times: bool,
     /// Default road speed after calibration, km/h.
     pub speed_kmh: f64,
     /// Factor applied to the configured speeds.
@@ -208,6 +212,7 @@ impl NetworkReport {
             demand_destination_nodes: positive(&city.demand.destination_probability()),
             od_fallback_cells: spread.map_or(0, |s| s.cells.iter().filter(|c| c.fallback).count()),
             od_cell_pairs: spread.map_or(0, |s| s.pairs.len()),
+            fixed_travel_times: city.network.fixed_travel_times(),
             speed_kmh: city.speed_kmh(),
             speed_factor: city.speed_factor,
             offered_load: city.offered_load(&requests, scenario.fleet.vehicles),
@@ -334,11 +339,19 @@ impl NetworkReport {
                 String::new()
             }
         );
-        let _ = writeln!(
-            s,
-            "  mean trip {:.2} km, {:.1} min at {:.1} km/h (speed factor {:.3})",
-            self.mean_trip_km, self.mean_trip_min, self.speed_kmh, self.speed_factor
-        );
+        if self.fixed_travel_times {
+            let _ = writeln!(
+                s,
+                "  mean trip {:.2} km, {:.1} min at the network file's own travel times",
+                self.mean_trip_km, self.mean_trip_min
+            );
+        } else {
+            let _ = writeln!(
+                s,
+                "  mean trip {:.2} km, {:.1} min at {:.1} km/h (speed factor {:.3})",
+                self.mean_trip_km, self.mean_trip_min, self.speed_kmh, self.speed_factor
+            );
+        }
         if let Some(kmh) = self.trips_median_kmh {
             let _ = writeln!(s, "  trips file: median trip speed {kmh:.1} km/h");
         }

@@ -240,3 +240,135 @@ fn absurd_scenario_values_are_refused_with_their_key() {
         assert_user_error(&output, key);
     }
 }
+
+fn read_json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path)
+        .unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{} is not JSON: {e}", path.display()))
+}
+
+/// `--export DIR` writes the city for an outside simulator; our own importer
+/// reads its network.graphml back as the same network, with the same travel
+/// times (no speed model, no recalibration), and regions.json and
+/// timing.json agree with the city.
+#[test]
+fn exported_city_reimports_as_the_same_network() {
+    use amod_city::scenario::NetworkSource;
+    use amod_city::{City, Scenario};
+
+    let dir = scratch("export");
+    // Not there yet: created.
+    let out = dir.join("city");
+    let output = amod_sim(&[
+        "network",
+        "--scenario",
+        &scenario("builtin.toml"),
+        "--export",
+        &out.display().to_string(),
+    ]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let builtin = Scenario::read(Path::new(&scenario("builtin.toml")))
+        .unwrap_or_else(|e| panic!("builtin.toml: {e}"));
+    let city = City::load(&builtin, None).unwrap_or_else(|e| panic!("builtin city: {e}"));
+
+    // The same scenario on the exported file, without the calibration
+    // (the times already carry it).
+    let graphml = out.join("network.graphml");
+    let mut exported = builtin.clone();
+    exported.network.source = NetworkSource::Graphml;
+    exported.network.graphml = Some(graphml.clone());
+    exported.network.offered_load = None;
+    let again = City::load(&exported, None).unwrap_or_else(|e| panic!("reimport: {e}"));
+    assert!(again.network.fixed_travel_times());
+    assert!(!city.network.fixed_travel_times());
+    let ids = |c: &City| {
+        c.network
+            .nodes()
+            .iter()
+            .map(|n| n.osm_id)
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(ids(&again), ids(&city), "node ids in the same order");
+    assert_eq!(ids(&city)[0] / 1_000_000_000_000, 9, "the wire's ids");
+    for (a, b) in city.network.nodes().iter().zip(again.network.nodes()) {
+        assert_eq!(a.pos, b.pos, "node {}", a.osm_id);
+    }
+    assert_eq!(city.network.edge_count(), again.network.edge_count());
+    let mut worst = 0.0f64;
+    for (a, b) in city.network.edges().iter().zip(again.network.edges()) {
+        assert_eq!((a.from, a.to), (b.from, b.to));
+        assert_eq!(a.length_m, b.length_m);
+        assert_eq!(a.highway, b.highway);
+        worst = worst.max((a.time_s - b.time_s).abs());
+    }
+    assert!(worst <= 1e-3, "travel times differ by up to {worst} s");
+    assert_eq!(again.partition.region_of, city.partition.region_of);
+
+    // regions.json: every node's region, by OSM id, in the file's order.
+    let regions = read_json(&out.join("regions.json"));
+    assert_eq!(regions["count"].as_u64(), Some(5));
+    let nodes = regions["nodes"].as_array().cloned().unwrap_or_default();
+    assert_eq!(nodes.len(), city.network.node_count());
+    for ((node, region), entry) in city
+        .network
+        .nodes()
+        .iter()
+        .zip(&city.partition.region_of)
+        .zip(&nodes)
+    {
+        assert_eq!(entry["id"].as_u64(), Some(node.osm_id));
+        assert_eq!(entry["region"].as_u64(), Some(u64::from(*region)));
+    }
+    for (i, row) in city.transfer_km.iter().enumerate() {
+        for (j, l) in row.iter().enumerate() {
+            let got = regions["l_km"][i][j].as_f64().unwrap_or(f64::NAN);
+            assert!((got - l).abs() <= 1e-12, "L^{i}{j}: {got} against {l}");
+        }
+    }
+    assert_eq!(vector(&regions, "phi_o"), builtin.regions.phi_o);
+    assert!(regions["paper_match"]["order"].is_array());
+
+    // timing.json: the scenario's periods and the tick numbering.
+    let timing: sim_driver::export::TimingFile =
+        serde_json::from_value(read_json(&out.join("timing.json")))
+            .unwrap_or_else(|e| panic!("timing.json: {e}"));
+    assert_eq!(timing, sim_driver::export::TimingFile::new(&builtin));
+    assert_eq!((timing.t_l_s, timing.t_u_s), (30.0, 600.0));
+    assert_eq!((timing.n, timing.t_ini), (10, 35));
+    assert_eq!(timing.warmup.ticks, 700);
+    assert_eq!(timing.ticks.first_upper_due_seq, 21);
+
+    // A scenario that would rescale the file's fixed times is refused.
+    let calibrated = dir.join("calibrated.toml");
+    write(
+        &calibrated,
+        &format!(
+            "[network]\nsource = \"graphml\"\ngraphml = {:?}\noffered_load = 0.8\n",
+            graphml.display().to_string()
+        ),
+    );
+    let output = amod_sim(&["network", "--scenario", &calibrated.display().to_string()]);
+    assert_user_error(&output, "network.offered_load");
+    assert_user_error(&output, "travel_time");
+}
+
+#[test]
+fn an_export_directory_that_cannot_be_made_is_refused_first() {
+    let file = scratch("bad-export").join("a-file");
+    write(&file, "");
+    let inside_a_file = file.join("city").display().to_string();
+    let output = amod_sim(&[
+        "network",
+        "--scenario",
+        &scenario("builtin.toml"),
+        "--export",
+        &inside_a_file,
+    ]);
+    assert_user_error(&output, &format!("--export {inside_a_file}: cannot create"));
+    // Refused before the city was loaded: no report on stdout.
+    assert!(output.stdout.is_empty());
+}

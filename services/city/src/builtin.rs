@@ -117,6 +117,7 @@ pub fn generate() -> BuiltinCity {
             to,
             length_m,
             highway: highway.clone(),
+            travel_time_s: None,
         });
         if two_way {
             graph.edges.push(RawEdge {
@@ -124,6 +125,7 @@ pub fn generate() -> BuiltinCity {
                 to: from,
                 length_m,
                 highway,
+                travel_time_s: None,
             });
         }
     };

@@ -151,6 +151,12 @@ impl City {
     /// `network` section is ignored but for the target offered load):
     /// paths, regions, demand. `activity` is the generator's node weight
     /// where there is no OD table (uniform when `None`).
+    ///
+    /// A network with fixed travel times ([`Network::fixed_travel_times`],
+    /// e.g. an exported city) cannot be calibrated: with
+    /// `network.offered_load` set it is refused (a
+    /// [`ScenarioError::Invalid`] naming the key) before any work, rather
+    /// than run at a load the scenario did not ask for.
     pub fn from_network(
         scenario: &Scenario,
         mut network: Network,
@@ -159,6 +165,20 @@ impl City {
         data_dir: Option<&Path>,
     ) -> Result<Self, CityError> {
         scenario.validate()?;
+        if network.fixed_travel_times() {
+            if scenario.network.offered_load.is_some() {
+                return Err(ScenarioError::Invalid {
+                    key: "network.offered_load".into(),
+                    message: "cannot rescale the network's travel times: its file gives every edge a travel_time, which is used as it is (an exported city's times already carry its calibration); remove the key".into(),
+                }
+                .into());
+            }
+            if !scenario.network.speed_by_highway.is_empty() {
+                tracing::warn!(
+                    "network.speed_by_highway is ignored: the network file gives every edge a travel_time"
+                );
+            }
+        }
         let mut timings = LoadTimings::default();
 
         let start = Instant::now();

@@ -1,11 +1,24 @@
 //! Import of OSMnx GraphML road networks (`osmnx.save_graphml`).
 //!
 //! Reads nodes with `x` (longitude) and `y` (latitude), and directed edges with
-//! `length` (metres) and `highway`. OSMnx writes some attributes as Python-list
+//! `length` (metres), `highway` and `travel_time` (seconds; every edge or
+//! none, see *Travel times* below). OSMnx writes some attributes as Python-list
 //! strings (`"['primary', 'secondary']"`); [`python_list`] splits them. Missing
 //! optional attributes are tolerated: an edge without `length` gets the
 //! great-circle distance of its ends, one without `highway` gets no class.
 //! Malformed input gives a [`GraphmlError`] naming the element, never a panic.
+//!
+//! # Travel times
+//!
+//! When the edges carry OSMnx's `travel_time` (seconds; `amod-sim network
+//! --export` writes it), those times are the network's, used as they are:
+//! no speed model, no calibration. Either every edge of the file has one or
+//! none: a file where only some have it is refused
+//! ([`GraphmlError::PartialTravelTime`], naming the first edge without),
+//! never completed from a speed model, since a mix of two sources of times
+//! cannot be calibrated as one and is more likely a damaged file than a
+//! design. A `travel_time` is checked like a `length`: a number, not
+//! negative, at most [`MAX_EDGE_TIME_S`] ([`GraphmlError::BadTravelTime`]).
 
 use std::collections::HashMap;
 
@@ -13,6 +26,10 @@ use quick_xml::Reader;
 use quick_xml::events::{BytesStart, Event};
 
 use crate::geo::{LonLat, haversine_m};
+
+mod travel_time;
+
+pub use travel_time::MAX_EDGE_TIME_S;
 
 /// A node as read from the file.
 #[derive(Debug, Clone, PartialEq)]
@@ -34,6 +51,9 @@ pub struct RawEdge {
     pub length_m: f64,
     /// Highway classes (several when OSMnx merged ways of different classes).
     pub highway: Vec<String>,
+    /// Travel time, seconds, when the file gives one (`travel_time`): used as
+    /// it is, with no speed model (see the [module](self#travel-times)).
+    pub travel_time_s: Option<f64>,
 }
 
 /// A road graph before any cleaning (every node and edge of the file).
@@ -137,6 +157,32 @@ pub enum GraphmlError {
         target_id: String,
         /// The length read.
         length: f64,
+    },
+    /// An edge's travel time is negative or above [`MAX_EDGE_TIME_S`].
+    #[error(
+        "<edge source=\"{source_id}\" target=\"{target_id}\">: travel_time {seconds} s is negative or longer than a day"
+    )]
+    BadTravelTime {
+        /// The edge's source attribute.
+        source_id: String,
+        /// The edge's target attribute.
+        target_id: String,
+        /// The travel time read.
+        seconds: f64,
+    },
+    /// Some edges carry `travel_time` and this one does not.
+    #[error(
+        "<edge source=\"{source_id}\" target=\"{target_id}\"> has no travel_time while {with} of the file's {edges} edges have one: give it to every edge (times used as they are) or to none (times from the scenario's speeds)"
+    )]
+    PartialTravelTime {
+        /// The source attribute of the first edge without a travel time.
+        source_id: String,
+        /// Its target attribute.
+        target_id: String,
+        /// Edges of the file with a travel time.
+        with: usize,
+        /// Edges of the file.
+        edges: usize,
     },
 }
 
@@ -385,6 +431,7 @@ fn build(
         }
         graph.nodes.push(RawNode { osm_id, pos });
     }
+    let mut census = travel_time::Census::default();
     for edge in edges {
         let lookup = |id: &str| {
             index
@@ -421,12 +468,15 @@ fn build(
             .get("highway")
             .map(|h| python_list(h))
             .unwrap_or_default();
+        let travel_time_s = travel_time::read(&edge.source, &edge.target, &edge.data)?;
+        census.count(&edge.source, &edge.target, travel_time_s);
         if !directed {
             graph.edges.push(RawEdge {
                 from: to,
                 to: from,
                 length_m,
                 highway: highway.clone(),
+                travel_time_s,
             });
         }
         graph.edges.push(RawEdge {
@@ -434,8 +484,10 @@ fn build(
             to,
             length_m,
             highway,
+            travel_time_s,
         });
     }
+    census.all_or_none()?;
     Ok(graph)
 }
 
@@ -642,6 +694,90 @@ mod tests {
             parse("<graphml><graph></graphml>"),
             Err(GraphmlError::Xml { .. })
         ));
+    }
+
+    /// A doc whose edges carry `travel_time` (key d4).
+    fn timed(edges: &str) -> String {
+        doc(&format!("{}{}{edges}", node(1, 114.0, 22.5), node(2, 114.001, 22.5))).replace(
+            "  <graph",
+            "  <key id=\"d4\" for=\"edge\" attr.name=\"travel_time\" attr.type=\"string\" />\n  <graph",
+        )
+    }
+
+    #[test]
+    fn travel_time_is_read_when_present() -> Result<(), GraphmlError> {
+        let g = parse(&timed(
+            "<edge source=\"1\" target=\"2\"><data key=\"d2\">120.5</data><data key=\"d4\">9.123456789012345</data></edge>\n\
+             <edge source=\"2\" target=\"1\"><data key=\"d4\">0</data></edge>",
+        ))?;
+        assert_eq!(g.edges[0].travel_time_s, Some(9.123456789012345));
+        assert_eq!(g.edges[1].travel_time_s, Some(0.0));
+        // And it is the network's time, whatever the speeds.
+        let (network, _) =
+            match crate::network::Network::from_raw(&g, &crate::network::SpeedModel::uniform(50.0))
+            {
+                Ok(built) => built,
+                Err(e) => panic!("{e}"),
+            };
+        assert!(network.fixed_travel_times());
+        assert_eq!(
+            network.edge(0, 1).map(|e| e.time_s),
+            Some(9.123456789012345)
+        );
+        // Without travel_time, none is read.
+        let g = parse(&doc(&format!(
+            "{}{}<edge source=\"1\" target=\"2\"/>",
+            node(1, 114.0, 22.5),
+            node(2, 114.001, 22.5)
+        )))?;
+        assert_eq!(g.edges[0].travel_time_s, None);
+        Ok(())
+    }
+
+    #[test]
+    fn a_bad_travel_time_is_refused_with_its_edge() {
+        for value in ["-1.5", "nan", "inf", "fast", "1e300", "86400.5"] {
+            let text = timed(&format!(
+                "<edge source=\"2\" target=\"1\"><data key=\"d4\">3</data></edge>\n\
+                 <edge source=\"1\" target=\"2\"><data key=\"d4\">{value}</data></edge>"
+            ));
+            let error = parse(&text);
+            assert!(
+                matches!(
+                    &error,
+                    Err(GraphmlError::BadTravelTime { source_id, target_id, .. })
+                        if source_id == "1" && target_id == "2"
+                ) || matches!(
+                    &error,
+                    Err(GraphmlError::NotANumber { element, attribute, .. })
+                        if element == "<edge source=\"1\" target=\"2\">" && attribute == "travel_time"
+                ),
+                "{value}: {error:?}"
+            );
+            let message = error.err().map(|e| e.to_string()).unwrap_or_default();
+            assert!(
+                message.contains("<edge source=\"1\" target=\"2\">")
+                    && message.contains("travel_time"),
+                "{value}: {message}"
+            );
+        }
+    }
+
+    #[test]
+    fn travel_time_on_some_edges_only_is_refused_naming_the_first_without() {
+        let text = timed(
+            "<edge source=\"1\" target=\"2\"><data key=\"d4\">3</data></edge>\n\
+             <edge source=\"2\" target=\"1\"><data key=\"d2\">10</data></edge>",
+        );
+        assert_eq!(
+            parse(&text),
+            Err(GraphmlError::PartialTravelTime {
+                source_id: "2".into(),
+                target_id: "1".into(),
+                with: 1,
+                edges: 2
+            })
+        );
     }
 
     #[test]

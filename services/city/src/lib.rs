@@ -6,6 +6,7 @@
 pub mod builtin;
 pub mod city;
 pub mod demand;
+pub mod export;
 pub mod geo;
 pub mod graphml;
 pub mod network;

@@ -1,5 +1,7 @@
 //! The road network: the largest strongly connected component of a road graph,
-//! with one edge per ordered node pair and travel times from a speed model.
+//! with one edge per ordered node pair and travel times from a speed model,
+//! or, when the graph gives every edge its own (`travel_time` in GraphML),
+//! those times as they are ([`Network::fixed_travel_times`]).
 
 use std::collections::{BTreeMap, HashMap};
 
@@ -108,6 +110,21 @@ pub enum NetworkError {
         /// The speed.
         kmh: f64,
     },
+    /// Some edges of the graph carry their own travel time and this one
+    /// does not (the GraphML import refuses such a file first).
+    #[error(
+        "edge {from} → {to} (OSM ids) has no travel time while other edges have one: every edge needs one, or none"
+    )]
+    PartialTravelTimes {
+        /// OSM id of the edge's source.
+        from: u64,
+        /// OSM id of its target.
+        to: u64,
+    },
+    /// The travel times are the graph's own: a speed model cannot replace
+    /// them.
+    #[error("the network's travel times are fixed by its file: speeds cannot be changed")]
+    FixedTravelTimes,
 }
 
 /// A strongly connected road network with dense node indices `0..n`.
@@ -120,17 +137,32 @@ pub struct Network {
     by_osm: HashMap<u64, u32>,
     projection: LocalProjection,
     speeds: SpeedModel,
+    /// The travel times are the graph's own, not from `speeds`.
+    fixed_times: bool,
 }
 
 impl Network {
     /// Keeps the largest strongly connected component of `raw` (ties: the one
     /// holding the earliest node of the file), drops self-loops, keeps the
-    /// shortest of parallel edges, and computes travel times with `speeds`.
+    /// shortest of parallel edges, and computes travel times with `speeds`;
+    /// when the edges carry their own travel times ([`RawEdge::travel_time_s`],
+    /// all of them: [`NetworkError::PartialTravelTimes`] otherwise), those are
+    /// kept as they are (floored at [`MIN_EDGE_TIME_S`]) and `speeds` is
+    /// unused.
+    ///
+    /// [`RawEdge::travel_time_s`]: crate::graphml::RawEdge::travel_time_s
     pub fn from_raw(
         raw: &RawGraph,
         speeds: &SpeedModel,
     ) -> Result<(Self, CleaningStats), NetworkError> {
         check_speeds(speeds)?;
+        let fixed_times = raw.edges.iter().any(|e| e.travel_time_s.is_some());
+        if fixed_times && let Some(e) = raw.edges.iter().find(|e| e.travel_time_s.is_none()) {
+            return Err(NetworkError::PartialTravelTimes {
+                from: raw.nodes[e.from].osm_id,
+                to: raw.nodes[e.to].osm_id,
+            });
+        }
         let mut stats = CleaningStats {
             nodes_in_file: raw.nodes.len(),
             edges_in_file: raw.edges.len(),
@@ -199,7 +231,7 @@ impl Network {
                     from,
                     to,
                     length_m: e.length_m,
-                    time_s: 0.0,
+                    time_s: e.travel_time_s.map_or(0.0, |t| t.max(MIN_EDGE_TIME_S)),
                     highway: e.highway.clone(),
                 })
             })
@@ -224,29 +256,55 @@ impl Network {
             by_osm,
             projection,
             speeds: speeds.clone(),
+            fixed_times,
         };
         network.apply_speeds();
         Ok((network, stats))
     }
 
     fn apply_speeds(&mut self) {
+        if self.fixed_times {
+            return;
+        }
         for e in &mut self.edges {
             let mps = self.speeds.kmh(&e.highway) / 3.6;
             e.time_s = (e.length_m / mps).max(MIN_EDGE_TIME_S);
         }
     }
 
-    /// Replaces the speed model and recomputes every travel time.
+    /// Replaces the speed model and recomputes every travel time; refused
+    /// ([`NetworkError::FixedTravelTimes`]) when the times are the graph's own.
     pub fn set_speeds(&mut self, speeds: &SpeedModel) -> Result<(), NetworkError> {
         check_speeds(speeds)?;
+        if self.fixed_times {
+            return Err(NetworkError::FixedTravelTimes);
+        }
         self.speeds = speeds.clone();
         self.apply_speeds();
         Ok(())
     }
 
-    /// The speed model in force.
+    /// The speed model in force (the one given, unused when the travel
+    /// times are fixed).
     pub fn speeds(&self) -> &SpeedModel {
         &self.speeds
+    }
+
+    /// Whether the travel times are the graph's own (`travel_time` of a
+    /// GraphML file) rather than from the speed model: then no speed model
+    /// or calibration changes them.
+    pub fn fixed_travel_times(&self) -> bool {
+        self.fixed_times
+    }
+
+    /// The speed an edge is driven at, km/h: the speed model's for its
+    /// classes, or, with fixed travel times, its length over its time.
+    pub fn edge_kmh(&self, edge: &Edge) -> f64 {
+        if self.fixed_times {
+            edge.length_m / edge.time_s * 3.6
+        } else {
+            self.speeds.kmh(&edge.highway)
+        }
     }
 
     /// Number of nodes.
@@ -355,6 +413,7 @@ mod tests {
                     to,
                     length_m,
                     highway: vec!["residential".into()],
+                    travel_time_s: None,
                 })
                 .collect(),
         }
@@ -401,6 +460,31 @@ mod tests {
         assert!((net.out_edges(0)[0].time_s - 5.0).abs() < 1e-9);
         assert!((net.out_edges(1)[0].time_s - 10.0).abs() < 1e-9);
         assert!(Network::from_raw(&g, &SpeedModel::uniform(0.0)).is_err());
+        Ok(())
+    }
+
+    #[test]
+    fn travel_times_of_the_graph_are_kept_and_not_rescaled() -> Result<(), NetworkError> {
+        let mut g = raw(2, &[(0, 1, 100.0), (1, 0, 100.0)]);
+        g.edges[0].travel_time_s = Some(7.25);
+        g.edges[1].travel_time_s = Some(0.0);
+        let (mut net, _) = Network::from_raw(&g, &SpeedModel::uniform(36.0))?;
+        assert!(net.fixed_travel_times());
+        assert_eq!(net.out_edges(0)[0].time_s, 7.25);
+        assert_eq!(net.out_edges(1)[0].time_s, MIN_EDGE_TIME_S);
+        let e = net.out_edges(0)[0].clone();
+        assert!((net.edge_kmh(&e) - 100.0 / 7.25 * 3.6).abs() < 1e-9);
+        assert_eq!(
+            net.set_speeds(&SpeedModel::uniform(72.0)),
+            Err(NetworkError::FixedTravelTimes)
+        );
+        assert_eq!(net.out_edges(0)[0].time_s, 7.25);
+        // Some edges with a time, some without: refused, naming the edge.
+        g.edges[1].travel_time_s = None;
+        assert_eq!(
+            Network::from_raw(&g, &SpeedModel::uniform(36.0)).err(),
+            Some(NetworkError::PartialTravelTimes { from: 101, to: 100 })
+        );
         Ok(())
     }
 

@@ -215,6 +215,7 @@ mod tests {
                 to: (i + 1) % n,
                 length_m: rng.random_range(10.0..500.0),
                 highway: vec![],
+                travel_time_s: None,
             })
             .collect();
         for _ in 0..chords {
@@ -223,6 +224,7 @@ mod tests {
                 to: rng.random_range(0..n),
                 length_m: rng.random_range(10.0..500.0),
                 highway: vec![],
+                travel_time_s: None,
             });
         }
         let raw = RawGraph { nodes, edges };

@@ -36,7 +36,9 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Load a scenario's city and report its network, regions, L^IJ, the
-    /// elbow table and the demand summary.
+    /// elbow table and the demand summary; with --export DIR, also write
+    /// the city for an outside simulator (network.graphml, regions.json,
+    /// timing.json) into DIR.
     Network(network::NetworkArgs),
     /// Simulate a scenario under a policy, over Zenoh, and report the metrics.
     Run(run::RunArgs),

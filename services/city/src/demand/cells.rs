@@ -207,6 +207,7 @@ mod tests {
                     to,
                     length_m: 100.0,
                     highway: Vec::new(),
+                    travel_time_s: None,
                 });
             }
         }
