@@ -259,7 +259,9 @@ impl Validate for RegionVehicles {
     fn validate(&self) -> Result<(), ValidationError> {
         required(self.tick_seq, || "RegionVehicles.tick_seq".into())?;
         required(self.epoch, || "RegionVehicles.epoch".into())?;
-        required(self.fleet_size.into(), || "RegionVehicles.fleet_size".into())?;
+        required(self.fleet_size.into(), || {
+            "RegionVehicles.fleet_size".into()
+        })?;
         for (i, vehicle) in self.vehicles.iter().enumerate() {
             let field = |name: &str| format!("RegionVehicles.vehicles[{i}].{name}");
             required(vehicle.id.into(), || field("id"))?;

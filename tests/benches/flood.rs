@@ -84,7 +84,11 @@ fn big_batch(seq: u64, epoch: u64, node: u64) -> TargetBatch {
     }
 }
 
-async fn put<M: prost::Message + prost::Name>(session: &amod_bus::Session, key: String, message: &M) {
+async fn put<M: prost::Message + prost::Name>(
+    session: &amod_bus::Session,
+    key: String,
+    message: &M,
+) {
     if let Err(e) = amod_bus::put(session, &key, message).await {
         eprintln!("put: {e}");
     }

@@ -102,7 +102,10 @@ async fn run_with_stand_in(
                     // names no tick, then an untagged one.
                     let tagged = amod_proto::encoding_of::<amod_proto::v1::TargetBatch>();
                     let key = keys.region_targets(0);
-                    let _ = session.put(&key, vec![0xff, 0x01]).encoding(tagged.clone()).await;
+                    let _ = session
+                        .put(&key, vec![0xff, 0x01])
+                        .encoding(tagged.clone())
+                        .await;
                     let _ = session.put(&key, Vec::<u8>::new()).encoding(tagged).await;
                     let _ = session.put(&key, Vec::<u8>::new()).await;
                 } else {

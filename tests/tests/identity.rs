@@ -18,8 +18,8 @@ async fn a_sample_of_another_message_type_is_refused_and_counted() {
         .open()
         .await
         .unwrap_or_else(|e| panic!("{e}"));
-    let keys = Keys::new(&format!("identity-{}", std::process::id()))
-        .unwrap_or_else(|e| panic!("{e}"));
+    let keys =
+        Keys::new(&format!("identity-{}", std::process::id())).unwrap_or_else(|e| panic!("{e}"));
     let key = keys.region_vehicles(0);
     let rejections = Rejections::default();
     let mut snapshots: Subscription<RegionVehicles> =

@@ -103,7 +103,8 @@ where
 }
 
 /// The reason counted for a vehicle whose id exceeds the fleet's size.
-pub const VEHICLE_ID_UNKNOWN: &str = "vehicle id above the fleet's size (RegionVehicles.fleet_size)";
+pub const VEHICLE_ID_UNKNOWN: &str =
+    "vehicle id above the fleet's size (RegionVehicles.fleet_size)";
 /// The reason counted for each copy of a vehicle id named twice in one snapshot.
 pub const VEHICLE_ID_TWICE: &str = "vehicle id named twice in one snapshot";
 /// The reason counted for a vehicle whose next node lies in another region.

@@ -403,6 +403,15 @@ impl RegionNode {
             let plan = self.plans.remove(&next_step);
             if plan.is_none() && self.config.plans(tick) {
                 self.stats.plans_missed += 1;
+                if !self.live {
+                    // Lockstep: the fleet gave up waiting; live, a late
+                    // plan is still carried out when it comes.
+                    tracing::warn!(
+                        region = self.config.region,
+                        step = next_step,
+                        "no plan for this step came from the upper layer (amod-deepc): nobody transfers"
+                    );
+                }
             }
             self.plan = plan
                 .filter(|_| self.config.plans(tick))

@@ -60,4 +60,3 @@ pub(crate) fn append_instance(path: &Path, instance: &Instance) {
         tracing::warn!(path = %path.display(), error = %e, "cannot record the instance");
     }
 }
-

@@ -340,7 +340,10 @@ fn a_forecast_one_step_off_is_named_and_its_wait_given_up() {
     planner.on_tick(&common::upper_tick(11, true));
     planner.on_report(Some(0), common::report(11, 0, 10));
     let actions = planner.on_report(Some(1), common::report(11, 1, 10));
-    assert!(actions.is_empty(), "the plan waits for the forecast of step 12");
+    assert!(
+        actions.is_empty(),
+        "the plan waits for the forecast of step 12"
+    );
     assert_eq!(planner.awaiting_forecast(), Some(12));
     planner.give_up_forecast(12);
     let actions = planner.next_actions().unwrap_or_default();
@@ -363,7 +366,11 @@ fn a_forecast_one_step_off_is_named_and_its_wait_given_up() {
         })
         .unwrap_or_else(|| panic!("no plan in {actions:?}"));
     assert_eq!((plan.step, plan.status), (12, SolverStatus::Failed as i32));
-    assert_eq!(planner.awaiting_forecast(), None, "nothing left to wait for");
+    assert_eq!(
+        planner.awaiting_forecast(),
+        None,
+        "nothing left to wait for"
+    );
 }
 
 /// A run without warm-up: DeePC has no past, and every plan failed without
