@@ -31,6 +31,7 @@ fn line_city(edge_times_s: &[f64]) -> Arc<City> {
                 to,
                 length_m: t * 10.0,
                 highway: vec![],
+                travel_time_s: None,
             });
         }
     }

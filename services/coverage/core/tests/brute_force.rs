@@ -26,6 +26,7 @@ fn random_network(rng: &mut ChaCha8Rng, n: usize) -> Network {
             to: (i + 1) % n,
             length_m: rng.random_range(50.0..400.0),
             highway: vec![],
+            travel_time_s: None,
         })
         .collect();
     for _ in 0..2 * n {
@@ -34,6 +35,7 @@ fn random_network(rng: &mut ChaCha8Rng, n: usize) -> Network {
             to: rng.random_range(0..n),
             length_m: rng.random_range(50.0..400.0),
             highway: vec![],
+            travel_time_s: None,
         });
     }
     match Network::from_raw(&RawGraph { nodes, edges }, &SpeedModel::uniform(36.0)) {
