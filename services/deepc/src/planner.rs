@@ -44,6 +44,15 @@ pub enum Notice {
         /// Steps of the forecasts held.
         held: Vec<u64>,
     },
+    /// The reports of `step` from the regions `missing` never came, and a
+    /// later step is complete: the step is given up, DeePC's past starts
+    /// again.
+    ReportsMissing {
+        /// The step given up.
+        step: u64,
+        /// The regions whose report is missing.
+        missing: Vec<u32>,
+    },
     /// DeePC has fewer than `T_ini` past steps: the plan for `step` (and
     /// every one until the past is full) moves nobody.
     PastTooShort {
@@ -74,6 +83,12 @@ impl std::fmt::Display for Notice {
                     ". Without a forecaster, start amod-deepc with --history-forecast"
                 )
             }
+            Self::ReportsMissing { step, missing } => write!(
+                f,
+                "the reports of upper step {step} from regions {missing:?} never came and a later \
+                 step is complete: step {step} is given up, and DeePC's past starts again (a \
+                 region node restarted within the step does not report it)"
+            ),
             Self::PastTooShort { step, have, need } => write!(
                 f,
                 "DeePC has {have} of the T_ini = {need} past upper steps it plans from: the plan \
@@ -118,9 +133,6 @@ pub struct Planner {
     window: Window,
     /// The run's seed, from the last tick.
     seed: u64,
-    /// The fleet waits for every answer (lockstep), or not (live): only in
-    /// live mode can a report or a forecast be lost for good.
-    live: bool,
     output: PlannerOutput,
     /// The step to plan without its forecast (the wait for it given up).
     forecast_given_up: Option<u64>,
@@ -154,7 +166,6 @@ impl Planner {
             warmup_at: BTreeMap::new(),
             window,
             seed: 0,
-            live: false,
             config,
             rejections,
         }
@@ -203,7 +214,6 @@ impl Planner {
     /// Takes a tick without acting on it (see [`next_actions`](Self::next_actions)).
     pub fn take_tick(&mut self, tick: &Tick) {
         self.seed = tick.run_seed;
-        self.live = !tick.lockstep;
         if tick.upper_due {
             if self.too_far(tick.upper_step, self.warmup_at.len()) {
                 self.rejections
@@ -277,24 +287,29 @@ impl Planner {
     /// each plan as soon as it is made (a DeePC solve takes time).
     pub fn next_actions(&mut self) -> Option<Vec<Action>> {
         let (step, reports) = self.steps.oldest()?;
-        // Live mode acts with what it has: once a later step is complete,
-        // what this one still lacks will not come.
-        let overtaken = self.live && self.steps.overtaken(step);
+        // Once a later step is complete, what this one still lacks will not
+        // come: live, it was lost; in lockstep, the fleet went on without it
+        // (it waits for the plan made from this step's reports, so a later
+        // step completes only after it gave up: a region node that restarted
+        // in the middle of the step, for one, does not report it).
+        let overtaken = self.steps.overtaken(step);
         if !reports.is_complete() {
             if !overtaken {
                 return None;
             }
-            tracing::warn!(
-                step,
-                "a region report of this step never came: the DeePC past starts again"
-            );
+            let missing = (0..self.config.regions as u32)
+                .filter(|r| !reports.by_region.contains_key(r))
+                .collect();
             self.steps.take(step);
             self.window.past.clear();
             self.window.next_u = None;
             self.window.last_step = step;
             self.warmup_at.retain(|&s, _| s > step);
             self.output.steps_lost += 1;
-            return Some(vec![Action::SaveWindow(self.window.clone())]);
+            return Some(vec![
+                Action::Warn(Notice::ReportsMissing { step, missing }),
+                Action::SaveWindow(self.window.clone()),
+            ]);
         }
         // The tick is needed to know who plans; in live mode a lost tick is
         // inferred from the next one seen.
@@ -309,9 +324,9 @@ impl Planner {
             PlannerMode::Deepc(settings) if !warmup => Some(settings),
             _ => None,
         };
-        // DeePC needs the forecast of the next steps (live: a lost forecast
-        // gives a failed plan, everybody stays; lockstep: the node gives the
-        // wait up after FORECAST_GRACE, `give_up_forecast`).
+        // DeePC needs the forecast of the next steps (one lost gives a failed
+        // plan, everybody stays: once a later step is complete, or after
+        // FORECAST_GRACE, `give_up_forecast`).
         let published = deepc.is_some_and(|d| d.forecast == ForecastSource::Published);
         let next = step.saturating_add(1);
         if published

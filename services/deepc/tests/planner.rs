@@ -3,7 +3,7 @@
 //! partial steps, stale reports and lost forecasts.
 
 use amod_bus::Rejections;
-use amod_deepc::{Action, Planner, PlannerConfig, PlannerMode, Window};
+use amod_deepc::{Action, Notice, Planner, PlannerConfig, PlannerMode, Window};
 use amod_proto::v1::{RegionReport, SolverStatus, Tick, TransferPlan};
 
 mod common;
@@ -80,26 +80,31 @@ fn stale_and_mismatched_reports_change_nothing() {
     assert_eq!(output.rejected.values().sum::<u64>(), 2);
 }
 
+/// A partial step waits for its last report until a later step is
+/// complete, then it is given up and said so: live, the report was lost; in
+/// lockstep, the fleet went on without the plan (a region node restarted
+/// within the step does not report it), and waiting for good would stall
+/// every later plan without a word (issue 15).
 #[test]
-fn lockstep_waits_for_a_partial_step_and_live_gives_it_up() {
+fn a_partial_step_is_given_up_once_a_later_one_is_complete() {
     for lockstep in [true, false] {
         let mut planner = Planner::new(config(), Window::default(), Rejections::default());
         planner.on_tick(&tick(1, lockstep));
-        planner.on_report(Some(0), report(1, 0));
-        // Region 1's report of step 1 is lost; step 2 comes whole.
+        let actions = planner.on_report(Some(0), report(1, 0));
+        assert!(actions.is_empty(), "step 1 waits for region 1");
+        // Region 1's report of step 1 never comes; step 2 comes whole.
         planner.on_tick(&tick(2, lockstep));
         planner.on_report(Some(0), report(2, 0));
         let actions = planner.on_report(Some(1), report(2, 1));
         let steps: Vec<u64> = plans(&actions).iter().map(|p| p.step).collect();
-        if lockstep {
-            assert!(steps.is_empty(), "lockstep waits for step 1");
-            let actions = planner.on_report(Some(1), report(1, 1));
-            let steps: Vec<u64> = plans(&actions).iter().map(|p| p.step).collect();
-            assert_eq!(steps, [2, 3]);
-        } else {
-            assert_eq!(steps, [3], "step 1 is given up, step 2 planned");
-            assert_eq!(planner.output().steps_lost, 1);
-        }
+        assert_eq!(steps, [3], "step 1 is given up, step 2 planned");
+        assert!(actions.contains(&Action::Warn(Notice::ReportsMissing {
+            step: 1,
+            missing: vec![1]
+        })));
+        assert_eq!(planner.output().steps_lost, 1);
+        // Its report, late, changes nothing.
+        assert!(planner.on_report(Some(1), report(1, 1)).is_empty());
     }
 }
 

@@ -230,7 +230,7 @@ async fn during_a_warmup_a_deepc_node_plans_random_ratios_and_keeps_its_past() {
 /// next steps in lockstep; in live mode a forecast that never comes gives
 /// a failed plan (everybody stays) once a later step is whole.
 #[test]
-fn a_lost_forecast_gives_a_failed_plan_in_live_mode_only() {
+fn a_lost_forecast_gives_a_failed_plan_once_a_later_step_is_complete() {
     let data = steps(300);
     let config = |fleet: &str| PlannerConfig {
         fleet: fleet.into(),
@@ -268,21 +268,19 @@ fn a_lost_forecast_gives_a_failed_plan_in_live_mode_only() {
         // Step 12 comes whole; the forecast of step 12 never does.
         planner.on_tick(&tick(12, lockstep));
         planner.on_report(Some(0), report(12, 0));
+        // Once step 12 is complete (live: the forecast was lost; lockstep:
+        // the fleet went on without the plan), step 11 goes on without it.
         let out = plans(planner.on_report(Some(1), report(12, 1)));
-        if lockstep {
-            assert!(out.is_empty(), "lockstep waits for the forecast");
-        } else {
-            assert_eq!(out.len(), 1, "live goes on without it");
-            assert_eq!(out[0].step, 12);
-            assert_eq!(out[0].status, SolverStatus::Failed as i32);
-            assert!(
-                out[0]
-                    .transfers
-                    .iter()
-                    .enumerate()
-                    .all(|(k, &t)| k / R == k % R || t == 0.0)
-            );
-        }
+        assert_eq!(out.len(), 1, "goes on without it (lockstep {lockstep})");
+        assert_eq!(out[0].step, 12);
+        assert_eq!(out[0].status, SolverStatus::Failed as i32);
+        assert!(
+            out[0]
+                .transfers
+                .iter()
+                .enumerate()
+                .all(|(k, &t)| k / R == k % R || t == 0.0)
+        );
     }
 }
 
