@@ -35,6 +35,19 @@ fn write(path: &Path, text: &str) {
     }
 }
 
+/// `amod-sim network` on a scenario written to `scenario` whose network is
+/// the GraphML file `graphml`, with `extra` lines in its `[network]` table.
+fn network_of_graphml(scenario: &Path, graphml: &Path, extra: &str) -> Output {
+    write(
+        scenario,
+        &format!(
+            "[network]\nsource = \"graphml\"\ngraphml = {:?}\n{extra}",
+            graphml.display().to_string()
+        ),
+    );
+    amod_sim(&["network", "--scenario", &scenario.display().to_string()])
+}
+
 fn assert_user_error(output: &Output, expected: &str) {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(!output.status.success(), "exit status {:?}", output.status);
@@ -134,15 +147,7 @@ fn truncated_graphml_is_a_clear_error() {
 "#;
     let network = dir.join("cut.graphml");
     write(&network, graphml);
-    let scenario = dir.join("cut.toml");
-    write(
-        &scenario,
-        &format!(
-            "[network]\nsource = \"graphml\"\ngraphml = {:?}\n",
-            network.display().to_string()
-        ),
-    );
-    let output = amod_sim(&["network", "--scenario", &scenario.display().to_string()]);
+    let output = network_of_graphml(&dir.join("cut.toml"), &network, "");
     assert_user_error(&output, "truncated");
     assert_user_error(&output, "<edge source=\"1\" target=\"2\">");
 }
@@ -344,14 +349,7 @@ fn exported_city_reimports_as_the_same_network() {
 
     // A scenario that would rescale the file's fixed times is refused.
     let calibrated = dir.join("calibrated.toml");
-    write(
-        &calibrated,
-        &format!(
-            "[network]\nsource = \"graphml\"\ngraphml = {:?}\noffered_load = 0.8\n",
-            graphml.display().to_string()
-        ),
-    );
-    let output = amod_sim(&["network", "--scenario", &calibrated.display().to_string()]);
+    let output = network_of_graphml(&calibrated, &graphml, "offered_load = 0.8\n");
     assert_user_error(&output, "network.offered_load");
     assert_user_error(&output, "travel_time");
 }

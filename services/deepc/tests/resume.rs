@@ -252,13 +252,7 @@ fn a_lost_forecast_gives_a_failed_plan_once_a_later_step_is_complete() {
             })
             .collect()
     };
-    let window = Window {
-        epoch: common::epoch(),
-        fleet: "unit".into(),
-        last_step: 10,
-        past: data[100..104].to_vec(),
-        next_u: Some((data[104].u.clone(), data[104].e.clone())),
-    };
+    let window = window_after_step_10(&data);
     for lockstep in [true, false] {
         let mut planner = Planner::new(config("unit"), window.clone(), Rejections::default());
         planner.on_tick(&tick(11, lockstep));
@@ -299,6 +293,18 @@ fn planner_config(data: &[Step], forecast: amod_deepc::ForecastSource) -> Planne
     }
 }
 
+/// A window saved after step 10: steps 101..=104 of `data` as the past,
+/// step 105's plan as the one in force.
+fn window_after_step_10(data: &[Step]) -> Window {
+    Window {
+        epoch: common::epoch(),
+        fleet: "unit".into(),
+        last_step: 10,
+        past: data[100..104].to_vec(),
+        next_u: Some((data[104].u.clone(), data[104].e.clone())),
+    }
+}
+
 fn notices(actions: &[Action]) -> Vec<Notice> {
     actions
         .iter()
@@ -317,13 +323,7 @@ fn notices(actions: &[Action]) -> Vec<Notice> {
 fn a_forecast_one_step_off_is_named_and_its_wait_given_up() {
     let data = steps(300);
     let config = planner_config(&data, amod_deepc::ForecastSource::Published);
-    let window = Window {
-        epoch: common::epoch(),
-        fleet: "unit".into(),
-        last_step: 10,
-        past: data[100..104].to_vec(),
-        next_u: Some((data[104].u.clone(), data[104].e.clone())),
-    };
+    let window = window_after_step_10(&data);
     let mut planner = Planner::new(config, window, Rejections::default());
     // The forecast of the integrator: numbered 11, the tick's upper_step.
     let off_by_one = DemandForecast {
@@ -426,13 +426,7 @@ fn a_recorded_instance_reproduces_its_plan() {
         warmup_only: false,
         wall_clock: None,
     };
-    let window = Window {
-        epoch: common::epoch(),
-        fleet: "unit".into(),
-        last_step: 10,
-        past: data[100..104].to_vec(),
-        next_u: Some((data[104].u.clone(), data[104].e.clone())),
-    };
+    let window = window_after_step_10(&data);
     let mut planner = Planner::new(config, window, Rejections::default());
     let next = &data[105..108];
     planner.on_forecast(DemandForecast {
