@@ -158,6 +158,7 @@ pub fn spawn_warmup(
             mode: PlannerMode::Random,
             warmup_only: true,
             wall_clock: None,
+            record: None,
         };
         embedded.warmup_planner = Some(tokio::spawn(amod_deepc::run(
             session.clone(),
@@ -224,6 +225,7 @@ pub fn spawn(
             mode,
             warmup_only: false,
             wall_clock,
+            record: None,
         };
         embedded.planner = Some(tokio::spawn(amod_deepc::run(
             session.clone(),

@@ -6,7 +6,7 @@ use amod_bus::{NodeArgs, NodeSetup};
 use anyhow::Context;
 
 use crate::data::CollectedData;
-use crate::{DeepcSettings, ForecastSource, PlannerConfig, PlannerMode};
+use crate::{DeepcSettings, ForecastSource, PlannerConfig, PlannerMode, Record};
 
 /// The amod upper-layer node: at every upper step, from the region reports
 /// and the demand forecast, the DeePC transfer plan for the next step (or,
@@ -46,6 +46,16 @@ pub struct Args {
     /// Keep the rolling window in FILE, and resume from it at start.
     #[arg(long, value_name = "FILE")]
     pub window: Option<PathBuf>,
+    /// Record DeePC's data from the bus into FILE: the (u, w, y, e) of every
+    /// upper step of the run served, in the format `amod-sim collect`
+    /// writes, rewritten after every step. With --random against any fleet
+    /// (ours, an external simulator, a real one), FILE is the data file
+    /// `amod-deepc --data FILE` plans from (docs/deepc.md, "Recording").
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
+    /// With --record: keep the first N upper steps only.
+    #[arg(long, value_name = "N", requires = "record")]
+    pub record_steps: Option<usize>,
     /// The flags every node takes.
     #[command(flatten)]
     pub node: NodeArgs,
@@ -89,6 +99,10 @@ impl Args {
             mode,
             warmup_only: self.warmup_only,
             wall_clock: node.wall_clock.clone(),
+            record: self.record.clone().map(|path| Record {
+                path,
+                steps: self.record_steps,
+            }),
         })
     }
 }

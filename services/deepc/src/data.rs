@@ -118,6 +118,18 @@ impl CollectedData {
         self.steps.iter().map(Step::sample).collect()
     }
 
+    /// The same file's header (format, scenario, R, T_u) without its steps.
+    pub fn clone_header(&self) -> Self {
+        Self {
+            format: self.format.clone(),
+            version: self.version,
+            scenario: self.scenario.clone(),
+            regions: self.regions,
+            step_s: self.step_s,
+            steps: Vec::new(),
+        }
+    }
+
     /// Writes the file.
     pub fn write(&self, path: &Path) -> Result<(), DataError> {
         let io = |cause| DataError::Io {

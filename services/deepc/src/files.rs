@@ -3,7 +3,8 @@
 
 use std::path::Path;
 
-use crate::{DeepcSettings, INSTANCES_FORMAT, Instance, PlannerError, Window};
+use crate::data::CollectedData;
+use crate::{DeepcSettings, INSTANCES_FORMAT, Instance, PlannerError, Record, Window};
 
 /// Starts the instance record at `path` for this run of the node, headed
 /// by the model's sizes and weights (the data is the node's --data file).
@@ -58,5 +59,34 @@ pub(crate) fn append_instance(path: &Path, instance: &Instance) {
         });
     if let Err(e) = written {
         tracing::warn!(path = %path.display(), error = %e, "cannot record the instance");
+    }
+}
+
+/// Rewrites the record file when the steps recorded differ from the
+/// `written` ones (a step more, or a new run started afresh); returns the
+/// steps now in the file. Written aside, then renamed: a reader never sees
+/// half a file. A failure is logged, and tried again at the next step.
+pub(crate) fn keep_record(record: &Record, data: &CollectedData, written: usize) -> usize {
+    let steps = record
+        .steps
+        .map_or(data.steps.len(), |cap| data.steps.len().min(cap));
+    if steps == written {
+        return written;
+    }
+    let kept = CollectedData {
+        steps: data.steps[..steps].to_vec(),
+        ..data.clone_header()
+    };
+    let tmp = record.path.with_extension("tmp");
+    let done = kept
+        .write(&tmp)
+        .map_err(|e| e.to_string())
+        .and_then(|()| std::fs::rename(&tmp, &record.path).map_err(|e| e.to_string()));
+    match done {
+        Ok(()) => steps,
+        Err(error) => {
+            tracing::warn!(path = %record.path.display(), %error, "cannot write the record");
+            written
+        }
     }
 }

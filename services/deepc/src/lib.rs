@@ -70,6 +70,21 @@ pub struct PlannerConfig {
     /// Act on these own wall-clock timers instead of the fleet's `clock`
     /// topic (a fleet that publishes no clock; see docs/simulator.md).
     pub wall_clock: Option<WallClock>,
+    /// Keep a data file of the steps recorded from the bus (`--record`).
+    pub record: Option<Record>,
+}
+
+/// Where the node keeps the data it records from the bus: the `(u, w, y,
+/// e)` of every upper step of the run it serves, in the format of
+/// `amod-sim collect` ([`CollectedData`]), rewritten (aside, then renamed)
+/// after every step, so that a fleet of any kind running the
+/// data-collection policy (`--random`) yields DeePC's data file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Record {
+    /// The data file.
+    pub path: PathBuf,
+    /// Record the first `steps` upper steps only (all of them: `None`).
+    pub steps: Option<usize>,
 }
 
 /// How the node makes its plans.
@@ -414,6 +429,8 @@ pub async fn run(
         .and_then(|path| files::load_window(path, &config.fleet))
         .unwrap_or_default();
     let fresh_config = config.clone();
+    let record = config.record.clone();
+    let mut recorded = 0;
     let mut planner = Planner::new(config, window, rejections.clone());
     let mut runs = amod_bus::Runs::watch(&session, &keys).await?;
     // Latency: from the last report in to the plan out.
@@ -518,6 +535,9 @@ pub async fn run(
                     Action::Warn(notice) => tracing::warn!("{notice}"),
                 }
             }
+        }
+        if let Some(record) = &record {
+            recorded = files::keep_record(record, planner.recorded(), recorded);
         }
         forecast_wait = match (planner.awaiting_forecast(), forecast_wait) {
             (Some(step), Some((waited, at))) if waited == step => Some((step, at)),

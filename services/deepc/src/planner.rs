@@ -184,6 +184,11 @@ impl Planner {
         }
     }
 
+    /// The steps recorded so far (the data a `--record` file keeps).
+    pub fn recorded(&self) -> &CollectedData {
+        &self.output.data
+    }
+
     /// Consumes the planner: everything it recorded.
     pub fn into_output(self) -> PlannerOutput {
         PlannerOutput {

@@ -49,6 +49,7 @@ async fn a_lost_report_does_not_stall_the_planner_in_live_mode() {
         mode: PlannerMode::Random,
         warmup_only: false,
         wall_clock: None,
+        record: None,
     };
     let node = tokio::spawn(amod_deepc::run(session.clone(), config, shutdown));
     let token = keys.all_alive(amod_proto::keys::Role::Deepc);

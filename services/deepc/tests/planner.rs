@@ -19,6 +19,7 @@ fn config() -> PlannerConfig {
         mode: PlannerMode::Random,
         warmup_only: false,
         wall_clock: None,
+        record: None,
     }
 }
 

@@ -119,6 +119,7 @@ async fn plan_after_resume(warmup: bool) -> (TransferPlan, Window, u64) {
         mode: PlannerMode::Deepc(settings(&data, Some(file.clone()))),
         warmup_only: false,
         wall_clock: None,
+        record: None,
     };
     let node = tokio::spawn(amod_deepc::run(session.clone(), config, shutdown));
     let token = keys.all_alive(amod_proto::keys::Role::Deepc);
@@ -240,6 +241,7 @@ fn a_lost_forecast_gives_a_failed_plan_once_a_later_step_is_complete() {
         mode: PlannerMode::Deepc(settings(&data, None)),
         warmup_only: false,
         wall_clock: None,
+        record: None,
     };
     let report = |step: u64, region: u32| common::report(step, region, 10);
     let tick = common::upper_tick;
@@ -290,6 +292,7 @@ fn planner_config(data: &[Step], forecast: amod_deepc::ForecastSource) -> Planne
         }),
         warmup_only: false,
         wall_clock: None,
+        record: None,
     }
 }
 
@@ -425,6 +428,7 @@ fn a_recorded_instance_reproduces_its_plan() {
         mode: PlannerMode::Deepc(deepc),
         warmup_only: false,
         wall_clock: None,
+        record: None,
     };
     let window = window_after_step_10(&data);
     let mut planner = Planner::new(config, window, Rejections::default());
