@@ -25,6 +25,7 @@ use sim_driver::run::{Policy, RunReport};
 
 #[allow(dead_code, unused_imports)]
 mod support;
+use support::Scratch;
 
 /// The node processes, by name, killed when the test ends.
 struct Nodes(Vec<(String, Command, Child)>);
@@ -62,15 +63,6 @@ impl Drop for Nodes {
             let _ = child.kill();
             let _ = child.wait();
         }
-    }
-}
-
-/// Removes the scratch folder when the test ends.
-struct Scratch(PathBuf);
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
     }
 }
 

@@ -19,32 +19,12 @@ use amod_proto::v1::{RegionReport, Tick, TransferPlan};
 
 #[allow(dead_code, unused_imports)]
 mod support;
+use support::{Processes, Scratch};
 
 /// Upper steps recorded: enough for a Hankel matrix of full row rank at
 /// T_ini = 2, N = 1 (117 rows, 148 columns), so that any past is matched.
 const STEPS: usize = 150;
 const SEED: &str = "7";
-
-/// Child processes, killed when the test ends.
-struct Nodes(Vec<Child>);
-
-impl Drop for Nodes {
-    fn drop(&mut self) {
-        for child in &mut self.0 {
-            let _ = child.kill();
-            let _ = child.wait();
-        }
-    }
-}
-
-/// Removes the scratch folder when the test ends.
-struct Scratch(PathBuf);
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 fn spawn(name: &str, args: &[&str]) -> Child {
     Command::new(support::binary(name))
@@ -107,7 +87,7 @@ async fn a_recorded_run_gives_the_collected_file_and_deepc_plans_from_it() {
         "--connect",
         &endpoint,
     ];
-    let mut nodes = Nodes(Vec::new());
+    let mut nodes = Processes(Vec::new());
     for region in 0..5 {
         let region = region.to_string();
         let mut args = vec!["--region", &region, "--expect-plan"];
@@ -165,7 +145,7 @@ async fn a_recorded_run_gives_the_collected_file_and_deepc_plans_from_it() {
     ];
     let mut args = vec!["--data", &record, "--history-forecast"];
     args.extend(common);
-    let _planner = Nodes(vec![spawn("amod-deepc", &args)]);
+    let _planner = Processes(vec![spawn("amod-deepc", &args)]);
     let token = keys.all_alive(amod_proto::keys::Role::Deepc);
     match amod_bus::wait_alive(&session, &token, Duration::from_secs(30)).await {
         Ok(true) => {}

@@ -19,19 +19,7 @@ use sim_driver::run::{self as runs, Policy, RunReport, Warmup};
 
 #[allow(dead_code, unused_imports)]
 mod support;
-use support::Forged;
-
-/// Kills the processes when the test ends, whatever happens.
-struct Processes(Vec<Child>);
-
-impl Drop for Processes {
-    fn drop(&mut self) {
-        for child in &mut self.0 {
-            let _ = child.kill();
-            let _ = child.wait();
-        }
-    }
-}
+use support::{Forged, Processes};
 
 /// A deployment on loopback: credentials, the router, five region nodes.
 struct Deployment {

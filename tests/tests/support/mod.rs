@@ -52,15 +52,24 @@ pub fn settings(policy: Policy, fleet: &str) -> RunSettings {
     }
 }
 
-/// Kills the node processes when the test ends, whatever happens.
-struct Nodes(Vec<Child>);
+/// Kills the processes when the test ends, whatever happens.
+pub struct Processes(pub Vec<Child>);
 
-impl Drop for Nodes {
+impl Drop for Processes {
     fn drop(&mut self) {
         for child in &mut self.0 {
             let _ = child.kill();
             let _ = child.wait();
         }
+    }
+}
+
+/// Removes a scratch folder when the test ends, whatever happens.
+pub struct Scratch(pub PathBuf);
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
     }
 }
 
@@ -125,7 +134,7 @@ pub async fn embedded_and_processes(
         Ok(s) => s,
         Err(e) => panic!("{e}"),
     };
-    let mut nodes = Nodes(Vec::new());
+    let mut nodes = Processes(Vec::new());
     for child in start(&scenario_path, &fleet, &endpoint) {
         match child {
             Ok(c) => nodes.0.push(c),
