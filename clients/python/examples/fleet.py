@@ -16,7 +16,10 @@ within --reach-km, or cancelled after T_m unmatched. Each tick (T_l)
 vehicles drive T_l seconds along fastest paths; the fleet then publishes
 every region's snapshot, the tick's request events and the tick, waits for
 every region's batch and applies the targets. Prints a JSON summary on
-stdout; exits 1 if a tick went unanswered.
+stdout; in lockstep, exits 1 if a tick went unanswered. With --no-clock it
+is live: no tick on the wire, the ticks numbered by the wall clock as the
+nodes' own clocks number them (start them with --own-clock --clock-speed X
+--clock-seed SEED), and the batches that came taken at each tick.
 """
 
 import argparse
@@ -30,7 +33,7 @@ import zenoh
 
 from amod.v1 import common_pb2, fleet_pb2
 from amod_client.city import City
-from amod_client.fleet import FleetBus, session_config
+from amod_client.fleet import FleetBus, WallClock, session_config
 
 IDLE = common_pb2.VEHICLE_STATUS_IDLE
 RELOCATING = common_pb2.VEHICLE_STATUS_RELOCATING
@@ -175,6 +178,12 @@ def main() -> int:
                         help="upper steps marked Tick.warmup (the data-collection policy)")
     parser.add_argument("--answer-timeout", type=float, default=30.0, help="lockstep wait per tick, s")
     parser.add_argument("--expect-deepc", action="store_true", help="wait for amod-deepc's liveliness too")
+    parser.add_argument("--no-clock", action="store_true",
+                        help="behave like a real fleet: publish no tick, number the ticks by the wall "
+                             "clock (start the nodes with --own-clock --clock-speed X), take the "
+                             "targets that came instead of waiting")
+    parser.add_argument("--speed", type=float, default=1.0, metavar="X",
+                        help="with --no-clock: simulated seconds per wall-clock second")
     parser.add_argument("--untagged-at", type=int, default=0, metavar="SEQ",
                         help="also publish region 0's snapshot of tick SEQ untagged (to see a refusal counted)")
     args = parser.parse_args()
@@ -193,15 +202,24 @@ def main() -> int:
         if args.expect_deepc:
             bus.wait_alive("deepc", 1)
         answered = applied = skipped = 0
+        clock = WallClock(tick_s, upper_s, args.speed) if args.no_clock else None
+        # Without a clock the ticks are numbered by the wall clock, from the
+        # next upper-step boundary; with one, from 1.
+        first = clock.first_tick() if clock else 1
         started = time.monotonic()
-        for seq in range(1, ticks + 1):
-            now_s = (seq - 1) * tick_s
-            if seq > 1:
+        for n in range(1, ticks + 1):
+            seq = first + n - 1
+            now_s = (n - 1) * tick_s
+            if n > 1:
                 fleet.advance(now_s, tick_s, city.timing["t_m_s"])
-            step = (seq - 1) // per_upper if seq > 1 and (seq - 1) % per_upper == 0 else 0
+            if clock:
+                clock.wait(seq)
+                step = clock.upper_step(seq)
+            else:
+                step = (seq - 1) // per_upper if seq > 1 and (seq - 1) % per_upper == 0 else 0
             warmup = now_s < args.warmup_steps * upper_s
-            tick = bus.tick(seq, now_s, step, seed=args.seed, lockstep=True, warmup=warmup,
-                            last=seq == ticks)
+            tick = bus.tick(seq, now_s, step, seed=args.seed, lockstep=not clock, warmup=warmup,
+                            last=n == ticks)
             snapshots = [
                 fleet_pb2.RegionVehicles(tick_seq=seq, region=r, epoch=bus.epoch,
                                          fleet_size=len(fleet.vehicles))
@@ -213,9 +231,15 @@ def main() -> int:
             fleet.events = []
             if seq == args.untagged_at:
                 session.put(bus.keys.region_vehicles(0), snapshots[0].SerializeToString())
-            bus.publish(tick, snapshots, events)
-            batches = bus.targets(seq, regions, args.answer_timeout)
-            answered += len(batches) == len(regions)
+            if clock:
+                # Live: the batches that came since, answering the tick before.
+                batches = bus.targets(seq - 1, regions, None)
+                bus.publish(tick, snapshots, events, clock=False)
+                answered += n > 1 and len(batches) == len(regions)
+            else:
+                bus.publish(tick, snapshots, events)
+                batches = bus.targets(seq, regions, args.answer_timeout)
+                answered += len(batches) == len(regions)
             for region in sorted(batches):
                 for target in batches[region].targets:
                     if fleet.apply(target):
@@ -238,7 +262,8 @@ def main() -> int:
         }
         bus.close()
     print(json.dumps(summary))
-    return 0 if answered == ticks else 1
+    # Lockstep answers every tick; live (no clock), a late batch is only late.
+    return 0 if args.no_clock or answered == ticks else 1
 
 
 if __name__ == "__main__":

@@ -90,6 +90,20 @@ class AgainstTheNodes(unittest.TestCase):
         summary = self.fleet(city_dir, endpoint, "py-hour", "--hours", "0.1", "--untagged-at", "3")
         self.assertEqual(summary["rejected_by_nodes"], 1, summary)
 
+    def test_without_a_clock_the_nodes_own_clocks_agree_with_the_fleet(self):
+        scenario = REPO / "scenarios" / "builtin.toml"
+        city_dir = self.export(scenario, "builtin")
+        endpoint = free_endpoint()
+        self.region_nodes(scenario, "py-live", endpoint, 5, "--own-clock", "--clock-speed", "200",
+                          "--clock-seed", "1")
+        summary = self.fleet(city_dir, endpoint, "py-live", "--hours", "0.25", "--no-clock",
+                             "--speed", "200")
+        print(f"\n  example fleet without a clock, 200x: {json.dumps(summary)}", file=sys.stderr)
+        # Live on a shared machine a batch may come late; most are in time.
+        self.assertGreaterEqual(summary["ticks_answered"], summary["ticks"] // 2, summary)
+        self.assertGreater(summary["targets_applied"], 0, summary)
+        self.assertEqual(summary["rejected_by_nodes"], 0, summary)
+
     def test_a_recorded_python_fleet_drives_deepc_to_solved_plans(self):
         scenario = self.dir / "two.toml"
         two_region_scenario(scenario)

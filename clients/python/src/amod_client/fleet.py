@@ -28,6 +28,40 @@ def session_config(listen: str | None = None, connect: str | None = None) -> zen
     return zenoh.Config.from_json5(json.dumps(config))
 
 
+class WallClock:
+    """The tick numbering of a fleet without a clock, as the nodes' own
+    clocks count (``--own-clock --clock-speed X``; ``amod_bus::WallClock``):
+    tick ``s`` is due at Unix time ``s * T_l / X``, and an upper step ends at
+    every ``T_u / T_l``-th tick (``upper_step = s / (T_u / T_l)``)."""
+
+    def __init__(self, tick_s: float, upper_s: float, speed: float = 1.0):
+        if not speed > 0:
+            raise ValueError("the clock speed must be positive")
+        self.tick_s, self.speed = tick_s, speed
+        self.per_upper = round(upper_s / tick_s)
+
+    def due_at(self, seq: int) -> float:
+        """When tick ``seq`` is due, Unix seconds."""
+        return seq * self.tick_s / self.speed
+
+    def first_tick(self, now_s: float | None = None) -> int:
+        """The run's first tick: the next upper-step boundary from now (the
+        nodes report only whole steps)."""
+        now_s = time.time() if now_s is None else now_s
+        seq = int(now_s * self.speed / self.tick_s) + 1
+        return -(-seq // self.per_upper) * self.per_upper
+
+    def upper_step(self, seq: int) -> int:
+        """The upper step tick ``seq`` ends, 0 when none."""
+        return seq // self.per_upper if seq % self.per_upper == 0 else 0
+
+    def wait(self, seq: int) -> None:
+        """Sleeps until tick ``seq`` is due (at once if it is)."""
+        delay = self.due_at(seq) - time.time()
+        if delay > 0:
+            time.sleep(delay)
+
+
 class FleetBus:
     """One run of an outside fleet on the bus of deployment ``fleet``."""
 
