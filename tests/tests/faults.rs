@@ -182,12 +182,7 @@ async fn killed_nodes_rejoin_a_lockstep_run() {
         "amod-sim collect failed"
     );
 
-    let port = amod_bus::free_local_port().unwrap_or_else(|e| panic!("{e}"));
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    let session = amod_bus::loopback_args(Some(endpoint.clone()), None)
-        .open()
-        .await
-        .unwrap_or_else(|e| panic!("{e}"));
+    let (session, endpoint) = support::listening_session().await;
     let fleet = format!("faults-{}", std::process::id());
     let nodes = Arc::new(Mutex::new(Nodes(Vec::new())));
     if let Ok(mut started) = nodes.lock() {

@@ -123,12 +123,7 @@ async fn a_recorded_run_gives_the_collected_file_and_deepc_plans_from_it() {
     assert!(a == b, "the recorded file differs from the collected one");
 
     // amod-deepc plans from the recorded file.
-    let port = amod_bus::free_local_port().unwrap_or_else(|e| panic!("{e}"));
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    let session = amod_bus::loopback_args(Some(endpoint.clone()), None)
-        .open()
-        .await
-        .unwrap_or_else(|e| panic!("{e}"));
+    let (session, endpoint) = support::listening_session().await;
     let fleet = format!("recorded-{}", std::process::id());
     let keys = Keys::new(&fleet).unwrap_or_else(|e| panic!("{e}"));
     let mut plans: Subscription<TransferPlan> =

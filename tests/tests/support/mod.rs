@@ -64,6 +64,18 @@ impl Drop for Processes {
     }
 }
 
+/// A session listening on a free port of 127.0.0.1, and its endpoint (for
+/// node processes to `--connect` to).
+pub async fn listening_session() -> (amod_bus::Session, String) {
+    let port = amod_bus::free_local_port().unwrap_or_else(|e| panic!("{e}"));
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let session = amod_bus::loopback_args(Some(endpoint.clone()), None)
+        .open()
+        .await
+        .unwrap_or_else(|e| panic!("{e}"));
+    (session, endpoint)
+}
+
 /// Removes a scratch folder when the test ends, whatever happens.
 pub struct Scratch(pub PathBuf);
 
