@@ -26,6 +26,18 @@ use support::{Processes, Scratch};
 const STEPS: usize = 150;
 const SEED: &str = "7";
 
+/// The flags every node process of a run takes.
+fn node_flags<'a>(scenario: &'a str, fleet: &'a str, endpoint: &'a str) -> [&'a str; 6] {
+    [
+        "--scenario",
+        scenario,
+        "--fleet",
+        fleet,
+        "--connect",
+        endpoint,
+    ]
+}
+
 fn spawn(name: &str, args: &[&str]) -> Child {
     Command::new(support::binary(name))
         .args(args)
@@ -79,14 +91,7 @@ async fn a_recorded_run_gives_the_collected_file_and_deepc_plans_from_it() {
     let port = amod_bus::free_local_port().unwrap_or_else(|e| panic!("{e}"));
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let fleet = format!("recorder-{}", std::process::id());
-    let common = [
-        "--scenario",
-        &scenario,
-        "--fleet",
-        &fleet,
-        "--connect",
-        &endpoint,
-    ];
+    let common = node_flags(&scenario, &fleet, &endpoint);
     let mut nodes = Processes(Vec::new());
     for region in 0..5 {
         let region = region.to_string();
@@ -130,14 +135,7 @@ async fn a_recorded_run_gives_the_collected_file_and_deepc_plans_from_it() {
         Subscription::new(&session, &keys.plan(), Rejections::default())
             .await
             .unwrap_or_else(|e| panic!("{e}"));
-    let common = [
-        "--scenario",
-        &scenario,
-        "--fleet",
-        &fleet,
-        "--connect",
-        &endpoint,
-    ];
+    let common = node_flags(&scenario, &fleet, &endpoint);
     let mut args = vec!["--data", &record, "--history-forecast"];
     args.extend(common);
     let _planner = Processes(vec![spawn("amod-deepc", &args)]);

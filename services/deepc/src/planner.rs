@@ -325,24 +325,25 @@ impl Planner {
             self.forecasts.clear();
             return None;
         }
-        let deepc = match &self.config.mode {
-            PlannerMode::Deepc(settings) if !warmup => Some(settings),
-            _ => None,
-        };
         // DeePC needs the forecast of the next steps (one lost gives a failed
         // plan, everybody stays: once a later step is complete, or after
         // FORECAST_GRACE, `give_up_forecast`).
-        let published = deepc.is_some_and(|d| d.forecast == ForecastSource::Published);
-        let next = step.saturating_add(1);
-        if published
-            && !self.forecasts.contains_key(&next)
-            && !overtaken
-            && self.forecast_given_up != Some(next)
-        {
+        if self.waits_for_forecast(step, warmup) && !overtaken {
             return None;
         }
         let reports = self.steps.take(step)?;
         Some(self.plan_step(step, &reports.by_region, warmup))
+    }
+
+    /// Whether the plan made from step `step`'s reports waits for its
+    /// forecast: DeePC plans it (not the warm-up's random plan) from a
+    /// published forecast that has not come, and the wait is not given up.
+    fn waits_for_forecast(&self, step: u64, warmup: bool) -> bool {
+        let next = step.saturating_add(1);
+        matches!(&self.config.mode, PlannerMode::Deepc(d)
+            if d.forecast == ForecastSource::Published && !warmup)
+            && !self.forecasts.contains_key(&next)
+            && self.forecast_given_up != Some(next)
     }
 
     /// The step whose plan waits now for its forecast, and for nothing
@@ -350,15 +351,8 @@ impl Planner {
     pub fn awaiting_forecast(&self) -> Option<u64> {
         let (step, reports) = self.steps.oldest()?;
         let warmup = *self.warmup_at.range(step..).next()?.1;
-        let published = matches!(&self.config.mode, PlannerMode::Deepc(d)
-            if d.forecast == ForecastSource::Published && !warmup);
-        let next = step.saturating_add(1);
-        (reports.is_complete()
-            && published
-            && !self.config.warmup_only
-            && !self.forecasts.contains_key(&next)
-            && self.forecast_given_up != Some(next))
-        .then_some(next)
+        (reports.is_complete() && self.waits_for_forecast(step, warmup))
+            .then_some(step.saturating_add(1))
     }
 
     /// Gives up waiting for the forecast of `step`: the next
