@@ -62,7 +62,7 @@ pub(crate) async fn await_regions(
     // answering it: away from this tick, and from the next.
     let mut gone_after_answer = Vec::new();
     if !strict {
-        for region in bus.departed_regions() {
+        for region in bus.departed_regions().await {
             mark_departed(stats, expected, region, tick.seq);
         }
     }
@@ -79,10 +79,15 @@ pub(crate) async fn await_regions(
         let received = tokio::select! {
             received = bus.targets.recv() => received,
             (region, came) = next_region_change(&mut bus.region_nodes, &bus.keys), if !strict => {
-                if !came && answers.contains_key(&region) {
+                if !came && bus.region_alive(region).await {
+                    // Its successor's token is alive: no departure.
+                } else if !came && answers.contains_key(&region) {
                     gone_after_answer.push(region);
                 } else if !came {
                     mark_departed(stats, expected, region, tick.seq);
+                } else if gone_after_answer.contains(&region) {
+                    // Gone after answering and back within the tick.
+                    gone_after_answer.retain(|&r| r != region);
                 } else if expected.contains(&region) && !answers.contains_key(&region) {
                     tracing::info!(
                         region,
@@ -377,7 +382,7 @@ pub(crate) fn live_batch_age(answered: u64, now: u64) -> LiveBatch {
 /// Live mode: applies every region batch that came since the last tick,
 /// the newest of each expected region once (older or repeated ones are
 /// stale); `applied` says whether targets are applied at this tick at all.
-pub(crate) fn take_live_regions(
+pub(crate) async fn take_live_regions(
     bus: &mut Bus,
     sim: &mut Simulator,
     tick: &v1::Tick,
@@ -437,7 +442,7 @@ pub(crate) fn take_live_regions(
                 .count(format!("region/{region}/targets: {reason}")),
         }
     }
-    let departed = bus.departed_regions();
+    let departed = bus.departed_regions().await;
     if applied && tick.seq >= bus.first_controlled {
         for region in departed {
             open_departure_span(

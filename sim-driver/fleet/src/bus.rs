@@ -13,6 +13,8 @@ use crate::{Forecast, forecast, wire};
 /// What the fleet publishes and hears.
 pub(crate) struct Bus {
     pub keys: Keys,
+    /// To ask, when a node's token is seen to go, whether it is alive again.
+    session: Session,
     clock: Publisher,
     forecast: Publisher,
     pub forecast_mode: Forecast,
@@ -153,12 +155,29 @@ impl Bus {
 
     /// The regions whose node went away (its liveliness token gone) since
     /// the last call.
-    pub fn departed_regions(&mut self) -> Vec<u32> {
+    pub async fn departed_regions(&mut self) -> Vec<u32> {
         let mut gone = Vec::new();
         while let Some(change) = self.region_nodes.try_recv() {
             gone.extend(departed(&self.keys, &change));
         }
-        gone
+        let mut still_gone = Vec::new();
+        for region in gone {
+            if !still_gone.contains(&region) && !self.region_alive(region).await {
+                still_gone.push(region);
+            }
+        }
+        still_gone
+    }
+
+    /// Whether a token of `region`'s node is alive now. A departure can be
+    /// seen late: a killed node's token goes only when its lease ends, by
+    /// when its successor has declared the same key and answered; such a
+    /// departure is none. (A failed query counts as gone.)
+    pub async fn region_alive(&self, region: u32) -> bool {
+        let key = self.keys.alive(Role::Coverage, &region.to_string());
+        amod_bus::alive_now(&self.session, &key)
+            .await
+            .is_ok_and(|alive| !alive.is_empty())
     }
 
     /// The upper-layer node's comings (`true`) and goings (`false`) since
@@ -192,6 +211,7 @@ impl Bus {
             region_publishers.push(Publisher::new(session, keys.region_vehicles(r)).await?);
         }
         Ok(Self {
+            session: session.clone(),
             clock: Publisher::new(session, keys.clock()).await?,
             forecast: Publisher::new(session, keys.forecast()).await?,
             forecast_mode,

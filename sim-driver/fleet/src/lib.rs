@@ -248,7 +248,8 @@ impl FleetLoop<'_> {
                 applied,
                 &mut self.last_applied,
                 &mut self.stats,
-            ),
+            )
+            .await,
         }
         Ok(())
     }
