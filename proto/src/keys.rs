@@ -34,6 +34,8 @@ pub enum Role {
     Lp,
     /// A demand forecaster.
     Forecaster,
+    /// A dashboard: it only listens (and holds its token).
+    Dashboard,
 }
 
 impl Role {
@@ -45,6 +47,7 @@ impl Role {
             Role::Deepc => "deepc",
             Role::Lp => "lp",
             Role::Forecaster => "forecaster",
+            Role::Dashboard => "dashboard",
         }
     }
 }
@@ -167,6 +170,17 @@ impl Keys {
         format!("{}/alive/{role}/*", self.prefix)
     }
 
+    /// Every liveliness token of the deployment, of any role (a
+    /// subscription key: who is alive).
+    pub fn every_alive(&self) -> String {
+        format!("{}/alive/**", self.prefix)
+    }
+
+    /// The `<role>/<id>` of a liveliness token `key` of this fleet.
+    pub fn alive_of<'k>(&self, key: &'k str) -> Option<&'k str> {
+        key.strip_prefix(&self.prefix)?.strip_prefix("/alive/")
+    }
+
     /// The region index of a `region/<r>/...` key of this fleet, if it is one.
     pub fn region_of(&self, key: &str) -> Option<u32> {
         let rest = key.strip_prefix(&self.prefix)?.strip_prefix("/region/")?;
@@ -197,6 +211,12 @@ mod tests {
             "amod/test-1/alive/coverage/2"
         );
         assert_eq!(keys.all_alive(Role::Deepc), "amod/test-1/alive/deepc/*");
+        assert_eq!(keys.every_alive(), "amod/test-1/alive/**");
+        assert_eq!(
+            keys.alive_of("amod/test-1/alive/dashboard/0"),
+            Some("dashboard/0")
+        );
+        assert_eq!(keys.alive_of("amod/other/alive/dashboard/0"), None);
         let counts = keys.rejections(Role::Coverage, "3");
         assert_eq!(counts, "amod/test-1/rejections/coverage/3");
         assert_eq!(keys.rejections_of(&counts), Some(("coverage", "3")));

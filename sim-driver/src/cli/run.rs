@@ -83,6 +83,11 @@ pub struct RunArgs {
     /// again, and the report's `degraded` says which region and which ticks.
     #[arg(long)]
     strict: bool,
+    /// Serve the live dashboard (docs/dashboard.md) on ADDR, e.g.
+    /// 127.0.0.1:8080, from the start of the run to its end: the map, the
+    /// plan, the series, which nodes are alive; /api/state for scripts.
+    #[arg(long, value_name = "ADDR")]
+    dashboard: Option<std::net::SocketAddr>,
     /// Zenoh session. Without --connect/--listen/--config every node runs
     /// inside this process on one isolated session; with them, the policy's
     /// nodes are external processes reached through the given endpoints.
@@ -142,6 +147,11 @@ pub async fn run(args: &RunArgs) -> anyhow::Result<()> {
     if let Some(dir) = &args.out {
         super::check_out_dir(dir)?;
     }
+    // Listening first: a taken port is told before anything runs.
+    let dashboard_listener = match args.dashboard {
+        Some(addr) => Some(amod_dashboard::bind(addr).await?),
+        None => None,
+    };
     let city = Arc::new(args.scenario.load()?);
     let settings = RunSettings {
         policy: args.policy,
@@ -185,6 +195,18 @@ pub async fn run(args: &RunArgs) -> anyhow::Result<()> {
         None
     };
     let session = args.zenoh.open().await?;
+    // The dashboard is a node like the others, on this session; it stops
+    // when the run does.
+    let (dashboard_stop, dashboard_shutdown) = Shutdown::new();
+    let dashboard = dashboard_listener.map(|listener| {
+        tokio::spawn(amod_dashboard::serve(
+            listener,
+            session.clone(),
+            city.clone(),
+            args.fleet.clone(),
+            dashboard_shutdown,
+        ))
+    });
     let mut progress =
         progress_printer(format!("{} seed {}", settings.policy.name(), settings.seed));
     // Without external endpoints the policy's nodes run here, on this
@@ -200,6 +222,14 @@ pub async fn run(args: &RunArgs) -> anyhow::Result<()> {
         &mut progress,
     )
     .await;
+    dashboard_stop.trigger();
+    if let Some(dashboard) = dashboard {
+        match dashboard.await {
+            Ok(Ok(_)) => {}
+            Ok(Err(e)) => tracing::warn!("the dashboard failed: {e}"),
+            Err(e) => tracing::warn!("the dashboard stopped abnormally: {e}"),
+        }
+    }
     let _ = session.close().await;
     let (report, sim) = result?;
     if let Some(dir) = &args.out {
