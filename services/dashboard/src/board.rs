@@ -86,7 +86,8 @@ pub struct ClockView {
     pub seq: u64,
     /// Its simulated time, seconds.
     pub sim_time_s: f64,
-    /// Its upper step.
+    /// The upper step in progress (from 1: tick 1 opens step 1, and every
+    /// `T_u / T_l` ticks the next; Tick.upper_step is the step that ends).
     pub upper_step: u64,
     /// Whether the run's warm-up is on.
     pub warmup: bool,
@@ -166,6 +167,13 @@ impl Board {
         self.version
     }
 
+    /// The upper step tick `seq` lies in (docs/protocol.md, the tick rule).
+    fn upper_step_of(&self, seq: u64) -> u64 {
+        let scenario = &self.city.scenario;
+        let per_step = (scenario.upper.step_s / scenario.lower.step_s).round().max(1.0) as u64;
+        seq.saturating_sub(1) / per_step + 1
+    }
+
     fn regions(&self) -> usize {
         self.city.partition.count()
     }
@@ -178,7 +186,7 @@ impl Board {
         self.clock = Some(ClockView {
             seq: tick.seq,
             sim_time_s: tick.sim_time_ms as f64 / 1000.0,
-            upper_step: tick.upper_step,
+            upper_step: self.upper_step_of(tick.seq),
             warmup: tick.warmup,
             lockstep: tick.lockstep,
         });

@@ -83,7 +83,7 @@ pub struct StateView {
     pub vehicles_tick: Option<u64>,
     /// The clock's simulated time, seconds.
     pub sim_time_s: Option<f64>,
-    /// The clock's upper step.
+    /// The upper step in progress (from 1; of the clock).
     pub upper_step: Option<u64>,
     /// `waiting` (no tick yet), `warm-up`, `window`, or `no clock` (a fleet
     /// that publishes none).
