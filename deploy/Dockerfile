@@ -1,6 +1,6 @@
 # One image with every amod binary: amod-sim (the fleet simulator and the
-# experiment runner), amod-coverage, amod-deepc, amod-lp and amod-router
-# (the deployment's Zenoh router), plus the scenario files. Build from the
+# experiment runner), amod-coverage, amod-deepc, amod-lp, amod-dashboard
+# and amod-router (the deployment's Zenoh router), plus the scenario files. Build from the
 # repository root:
 #
 #   docker build -f deploy/Dockerfile -t amod .
@@ -22,10 +22,10 @@ FROM ${RUST_IMAGE} AS build
 WORKDIR /src
 COPY . .
 RUN cargo build --release --locked \
-        -p sim-driver -p amod-coverage -p amod-deepc -p amod-lp -p amod-router \
+        -p sim-driver -p amod-coverage -p amod-deepc -p amod-lp -p amod-dashboard -p amod-router \
     && mkdir /out \
     && cd target/release \
-    && cp amod-sim amod-coverage amod-deepc amod-lp amod-router /out/ \
+    && cp amod-sim amod-coverage amod-deepc amod-lp amod-dashboard amod-router /out/ \
     && strip /out/*
 
 FROM ${RUNTIME_IMAGE}

@@ -23,9 +23,12 @@ def rule(rule_id, flow, messages, keys, comment=None):
 
 
 def role(name, publishes, hears, token, comment):
-    return name, [
-        rule(name, "ingress", ["put"], publishes, comment),
-        rule(f"{name}-hears", "ingress", ["declare_subscriber"], hears),
+    # A role that publishes nothing (the dashboard) gets no put rule at all:
+    # with default_permission "deny", every put of its is refused.
+    rules = [rule(name, "ingress", ["put"], publishes, comment)] if publishes else []
+    hears_comment = None if publishes else comment
+    return name, rules + [
+        rule(f"{name}-hears", "ingress", ["declare_subscriber"], hears, hears_comment),
         rule(f"{name}-alive", "ingress", ["liveliness_token"], [token]),
     ]
 
@@ -48,6 +51,12 @@ roles.append(role("deepc", ["amod/*/plan", "amod/*/rejections/deepc/*"],
 roles.append(role("lp", ["amod/*/lp/targets", "amod/*/rejections/lp/*"],
                   ["amod/*/clock", "amod/*/region/*/vehicles", "amod/*/requests"],
                   "amod/*/alive/lp/*", "Only the LP node publishes LP targets."))
+roles.append(role("dashboard", [],
+                  ["amod/*/clock", "amod/*/region/*/vehicles", "amod/*/requests",
+                   "amod/*/region/*/report", "amod/*/plan", "amod/*/region/*/targets",
+                   "amod/*/lp/targets", "amod/*/rejections/*/*"],
+                  "amod/*/alive/dashboard/*",
+                  "The dashboard only listens: it may subscribe to everything, publish nothing."))
 
 shared = [
     rule("deliver", "egress", ALL_MESSAGES, ["amod/**"],
@@ -64,7 +73,8 @@ lines = [f"""// The Zenoh router of an amod deployment (amod-router -c router.js
 // refused at the door) and enforces access control per role: only the
 // fleet publishes the clock, snapshots and events, only region node r
 // region/r/targets and region/r/report, only the planner the plan, only the
-// LP node lp/targets; each role subscribes only to what it reads. See
+// LP node lp/targets, the dashboard nothing; each role subscribes only to
+// what it reads. See
 // deploy/README.md, "What the deployment protects against".
 //
 // Written by deploy/acl.py for {REGIONS} regions: run it again for another

@@ -1,6 +1,6 @@
 #!/bin/sh
 # Makes the deployment's credentials: one random password per service user
-# (fleet, region-0 … region-N-1, deepc, lp) in DIR/<user>.password, and the
+# (fleet, region-0 … region-N-1, deepc, lp, dashboard) in DIR/<user>.password, and the
 # router's dictionary DIR/dictionary.txt (user:password lines). Nothing here
 # is ever committed (deploy/secrets/ is ignored by git).
 #
@@ -17,7 +17,7 @@ if [ -e "$dir" ]; then
 fi
 umask 077
 mkdir -p "$dir"
-users="fleet deepc lp"
+users="fleet deepc lp dashboard"
 r=0
 while [ "$r" -lt "$regions" ]; do
   users="$users region-$r"

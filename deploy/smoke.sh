@@ -5,11 +5,14 @@
 # endpoint on tcp/127.0.0.1), a short scenario, and these checks:
 #
 #   1. a lockstep run of the deployment gives the metrics of the same run
-#      with every node in one process, nothing degraded or rejected;
+#      with every node in one process, nothing degraded or rejected; the
+#      dashboard service showed it to its last tick (/api/state: every
+#      vehicle, the plan, the nodes alive, nothing refused);
 #   2. a client without credentials, or with a wrong password, is refused;
-#   3. an authenticated client (region 1's credentials) publishing the
-#      clock, snapshots and request events of a fleet of its own on the
-#      deployment's keys changes nothing: a second lockstep run beside it
+#   3. authenticated clients (region 1's credentials, and the dashboard's,
+#      which may only subscribe) publishing the clock, snapshots and
+#      request events of fleets of their own on the deployment's keys
+#      change nothing: a second lockstep run beside them
 #      gives the same metrics, with nothing rejected (the router drops
 #      them: no node even sees them);
 #   4. in live mode, a region node's process SIGKILLed mid-run is restarted
@@ -53,7 +56,7 @@ skip() {
 cleanup() {
     status=$?
     if [ ${#compose[@]} -gt 0 ] && docker info >/dev/null 2>&1; then
-        docker rm -f "$project-intruder" "$project-live" >/dev/null 2>&1 || true
+        docker rm -f "$project-intruder" "$project-listener" "$project-live" >/dev/null 2>&1 || true
         "${compose[@]}" down -v --remove-orphans >"$work/down.log" 2>&1 || log "down failed: see $work/down.log"
     fi
     if [ -n "$started_daemon" ]; then
@@ -110,10 +113,10 @@ fi
 log "$(docker version --format 'Docker engine {{.Server.Version}}'), ${compose_cmd[*]} $("${compose_cmd[@]}" version --short 2>/dev/null || true)"
 
 # --- The image: host-built, stripped binaries on a base made locally ------
-binaries=(amod-sim amod-coverage amod-deepc amod-lp amod-router)
+binaries=(amod-sim amod-coverage amod-deepc amod-lp amod-dashboard amod-router)
 if [ "${AMOD_SMOKE_BUILD:-1}" != 0 ]; then
     log "building the release binaries (if needed)"
-    cargo build --release --locked -q -p sim-driver -p amod-coverage -p amod-deepc -p amod-lp -p amod-router
+    cargo build --release --locked -q -p sim-driver -p amod-coverage -p amod-deepc -p amod-lp -p amod-dashboard -p amod-router
 fi
 mkdir -p "$work/image/bin" "$work/base"
 for b in "${binaries[@]}"; do
@@ -151,8 +154,9 @@ done
 if grep -ho 'tcp/[^"]*' "$work"/zenoh/*.json5 | grep -qv "^tcp/127.0.0.1:$port\$"; then
     fail "an endpoint off loopback is left in $work/zenoh"
 fi
+dashboard_port=$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
 export AMOD_SCENARIO=/data/short.toml AMOD_DATA="$work/data" AMOD_SECRETS="$work/secrets" \
-    AMOD_ZENOH_CONFIG="$work/zenoh" AMOD_FLEET=$fleet AMOD_SEED=1
+    AMOD_ZENOH_CONFIG="$work/zenoh" AMOD_FLEET=$fleet AMOD_SEED=1 AMOD_DASHBOARD_PORT=$dashboard_port
 compose=("${compose_cmd[@]}" -p "$project" -f deploy/compose.yaml -f deploy/compose.host.yaml)
 # A container beside the stack: the same image, network and mounts.
 beside() {
@@ -226,6 +230,38 @@ status=$(timeout 900 docker wait "$id") || fail "the fleet did not finish"
 docker logs "$id" >"$work/lockstep.json" 2>"$work/lockstep.log"
 [ "$status" = 0 ] || fail "the fleet exited with $status: $(tail -n 5 "$work/lockstep.log")"
 same_metrics "$work/embedded.json" "$work/lockstep.json" "1. the deployment's lockstep run = the embedded run"
+# The dashboard service watched that run: its last view is the run's end.
+python3 - "$dashboard_port" "$fleet" "$work/lockstep.json" <<'EOF'
+import json, sys, urllib.request
+port, fleet, report_path = sys.argv[1], sys.argv[2], sys.argv[3]
+try:
+    with urllib.request.urlopen(f"http://127.0.0.1:{port}/api/state", timeout=10) as r:
+        state = json.load(r)
+except OSError as e:
+    sys.exit(f"smoke: FAILED: 1. the dashboard does not serve on 127.0.0.1:{port}: {e}")
+with open(report_path) as f:
+    report = json.loads(f.read().strip().splitlines()[-1])
+alive = sorted(n["node"] for n in state["nodes_alive"] if n["alive"])
+want = ["coverage/%d" % r for r in range(5)] + ["deepc/0"]
+problems = []
+if state["fleet"] != fleet:
+    problems.append(f"fleet {state['fleet']!r}")
+if len(state["vehicles"]) != report["vehicles"]:
+    problems.append(f"{len(state['vehicles'])} vehicles shown of {report['vehicles']}")
+if state["tick"] != report["ticks"]:
+    problems.append(f"tick {state['tick']} of {report['ticks']}")
+if not set(want) <= set(alive):
+    problems.append(f"alive {alive}")
+if state["last_plan"] is None:
+    problems.append("no plan")
+if state["dashboard"]["rejected"]:
+    problems.append(f"refused {state['dashboard']['rejected']}")
+if problems:
+    sys.exit("smoke: FAILED: 1. the dashboard service: " + "; ".join(problems))
+print(f"smoke: 1. the dashboard service showed the run to its last tick {state['tick']}: "
+      f"{len(state['vehicles'])} vehicles, plan of step {state['last_plan']['step']} "
+      f"({state['last_plan']['status']}), alive {alive}, nothing refused", file=sys.stderr)
+EOF
 
 # --- 2. Strangers ---------------------------------------------------------
 printf 'not-the-password\n' >"$work/wrong.password"
@@ -246,16 +282,24 @@ beside -d --name "$project-intruder" amod:latest amod-sim run --scenario /data/s
     --policy lower --live --speed 20 --fleet $fleet --startup-timeout 60 --json \
     --config /etc/amod/client.json5 --zenoh-user region-1 \
     --zenoh-password-file /run/amod/secrets/region-1.password >/dev/null
+# The dashboard's credentials are subscribe-only: the same fleet, as it.
+beside -d --name "$project-listener" amod:latest amod-sim run --scenario /data/short.toml \
+    --policy lower --live --speed 20 --fleet $fleet --startup-timeout 60 --json \
+    --config /etc/amod/client.json5 --zenoh-user dashboard \
+    --zenoh-password-file /run/amod/secrets/dashboard.password >/dev/null
 sleep 5
-[ "$(docker inspect -f '{{.State.Running}}' "$project-intruder")" = true ] \
-    || fail "the intruder did not start: $(docker logs "$project-intruder" 2>&1 | tail -n 3)"
+for intruder in "$project-intruder" "$project-listener"; do
+    [ "$(docker inspect -f '{{.State.Running}}' "$intruder")" = true ] \
+        || fail "$intruder did not start: $(docker logs "$intruder" 2>&1 | tail -n 3)"
+done
 fleet_run "$work/attacked.json"
 [ "$(docker inspect -f '{{.State.Running}}' "$project-intruder")" = true ] \
     || fail "the intruder stopped before the run ended: $(docker logs "$project-intruder" 2>&1 | tail -n 3)"
 docker logs "$project-intruder" >"$work/intruder.log" 2>&1
-docker rm -f "$project-intruder" >/dev/null
+docker logs "$project-listener" >"$work/listener.log" 2>&1
+docker rm -f "$project-intruder" "$project-listener" >/dev/null
 same_metrics "$work/lockstep.json" "$work/attacked.json" \
-    "3. a run beside a client of region 1 publishing clock, snapshots and events"
+    "3. a run beside clients of region 1 and of the dashboard publishing clock, snapshots and events"
 
 # --- 4. Live: a region node SIGKILLed, restarted, rejoining ---------------
 before=$(restarts region-2)

@@ -73,9 +73,10 @@ pub struct PlanView {
     pub status: v1::SolverStatus,
     /// The solve time, milliseconds.
     pub solve_time_ms: f64,
-    /// Vehicles to move from region i to region j (row i).
+    /// Vehicles to move from region i to region j (row i; the diagonal is
+    /// what stays).
     pub transfers: Vec<Vec<f64>>,
-    /// Their sum.
+    /// Their sum between regions (off the diagonal).
     pub total: f64,
 }
 
@@ -170,7 +171,9 @@ impl Board {
     /// The upper step tick `seq` lies in (docs/protocol.md, the tick rule).
     fn upper_step_of(&self, seq: u64) -> u64 {
         let scenario = &self.city.scenario;
-        let per_step = (scenario.upper.step_s / scenario.lower.step_s).round().max(1.0) as u64;
+        let per_step = (scenario.upper.step_s / scenario.lower.step_s)
+            .round()
+            .max(1.0) as u64;
         seq.saturating_sub(1) / per_step + 1
     }
 
@@ -332,7 +335,11 @@ impl Board {
                 continue;
             }
             // Only vehicles of the fleet view: the map stays its size.
-            if let Ok(at) = self.fleet.vehicles.binary_search_by_key(&target.vehicle_id, |v| v.id) {
+            if let Ok(at) = self
+                .fleet
+                .vehicles
+                .binary_search_by_key(&target.vehicle_id, |v| v.id)
+            {
                 let vehicle = &mut self.fleet.vehicles[at];
                 if is_empty(vehicle.state) {
                     vehicle.target = Some(target.node);
@@ -341,7 +348,8 @@ impl Board {
             }
         }
         if unknown {
-            self.rejections.count(format!("{part}: target on {UNKNOWN_NODE}"));
+            self.rejections
+                .count(format!("{part}: target on {UNKNOWN_NODE}"));
         }
         self.version += 1;
     }
@@ -355,15 +363,30 @@ impl Board {
         if self.plan.as_ref().is_some_and(|p| p.step > plan.step) {
             return;
         }
-        let total = plan.transfers.iter().sum();
-        if self.transfers.last().is_none_or(|&(step, _)| step < plan.step) {
+        // Between regions only: the diagonal is what stays in a region.
+        let total = plan
+            .transfers
+            .iter()
+            .enumerate()
+            .filter(|(cell, _)| cell / regions != cell % regions)
+            .map(|(_, v)| v)
+            .sum();
+        if self
+            .transfers
+            .last()
+            .is_none_or(|&(step, _)| step < plan.step)
+        {
             self.transfers.push((plan.step, total));
         }
         self.plan = Some(PlanView {
             step: plan.step,
             status: plan.status(),
             solve_time_ms: plan.solve_time_us as f64 / 1000.0,
-            transfers: plan.transfers.chunks(regions).map(<[f64]>::to_vec).collect(),
+            transfers: plan
+                .transfers
+                .chunks(regions)
+                .map(<[f64]>::to_vec)
+                .collect(),
             total,
         });
         self.version += 1;

@@ -122,7 +122,11 @@ struct Feeds {
 }
 
 impl Feeds {
-    async fn new(session: &Session, keys: &Keys, rejections: &Rejections) -> Result<Self, BusError> {
+    async fn new(
+        session: &Session,
+        keys: &Keys,
+        rejections: &Rejections,
+    ) -> Result<Self, BusError> {
         let r = || rejections.clone();
         Ok(Self {
             clock: Subscription::new(session, &keys.clock(), r()).await?,

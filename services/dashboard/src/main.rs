@@ -8,8 +8,7 @@ fn main() -> std::process::ExitCode {
         args.node.clone(),
         |setup| args.config(setup),
         |config, node| async move {
-            let stats =
-                amod_dashboard::run(node.session, node.city, config, node.shutdown).await?;
+            let stats = amod_dashboard::run(node.session, node.city, config, node.shutdown).await?;
             tracing::info!(?stats, "stopped");
             Ok(())
         },

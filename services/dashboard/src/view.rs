@@ -102,7 +102,7 @@ pub struct StateView {
     pub last_plan: Option<Plan>,
     /// The per-tick series (aligned with `series.tick`).
     pub series: Series,
-    /// Total transfers of each upper step's plan.
+    /// Each upper step's plan's total between regions.
     pub transfers_per_step: Transfers,
     /// The regions' last reports, by region.
     pub reports: Vec<Report>,
@@ -151,9 +151,10 @@ pub struct Plan {
     pub status: &'static str,
     /// Solve time, milliseconds.
     pub solve_time_ms: f64,
-    /// Row i: vehicles to move from region i to each region.
+    /// Row i: vehicles to move from region i to each region (the diagonal
+    /// is what stays).
     pub transfers: Vec<Vec<f64>>,
-    /// Their sum.
+    /// Their sum between regions (off the diagonal).
     pub total: f64,
 }
 
@@ -231,7 +232,13 @@ fn status_name(status: SolverStatus) -> &'static str {
 
 impl StateView {
     /// The view of `board` for deployment `fleet`, run `epoch`.
-    pub fn of(board: &Board, fleet: &str, epoch: u64, rss_bytes: Option<u64>, clients: usize) -> Self {
+    pub fn of(
+        board: &Board,
+        fleet: &str,
+        epoch: u64,
+        rss_bytes: Option<u64>,
+        clients: usize,
+    ) -> Self {
         let clock = board.clock();
         let view = board.fleet();
         let mut counts_by_state: BTreeMap<&'static str, u32> =

@@ -9,9 +9,9 @@ use amod_city::{City, Scenario};
 use amod_dashboard::series::SERIES_POINTS;
 use amod_dashboard::{Board, MAX_NODES, StateView};
 use amod_proto::v1::{
-    RegionVehicles, RejectionCount, RejectionCounts, RequestEvent, RequestEventKind,
-    RequestEvents, SolverStatus, Target, TargetBatch, TargetReason, Tick, TransferPlan,
-    VehicleState, VehicleStatus,
+    RegionVehicles, RejectionCount, RejectionCounts, RequestEvent, RequestEventKind, RequestEvents,
+    SolverStatus, Target, TargetBatch, TargetReason, Tick, TransferPlan, VehicleState,
+    VehicleStatus,
 };
 
 fn city() -> Arc<City> {
@@ -89,7 +89,11 @@ fn a_tick_is_shown_once_every_region_snapshot_is_in() {
         let region = s.region;
         board.on_snapshot(Some(region), s);
     }
-    assert_eq!(board.fleet().vehicles.len(), 0, "region 4 missing: nothing shown");
+    assert_eq!(
+        board.fleet().vehicles.len(),
+        0,
+        "region 4 missing: nothing shown"
+    );
     board.on_snapshot(Some(4), last);
     assert_eq!(board.fleet().tick, 3);
     assert_eq!(board.fleet().vehicles.len(), 10);
@@ -129,7 +133,9 @@ fn bad_snapshots_and_vehicles_are_dropped_and_counted() {
     unknown.vehicles[0].node = 42;
     board.on_snapshot(Some(2), unknown);
     // A vehicle above the fleet's size: dropped alone.
-    set[3].vehicles.push(vehicle(&city, 11, 3, VehicleStatus::Idle));
+    set[3]
+        .vehicles
+        .push(vehicle(&city, 11, 3, VehicleStatus::Idle));
     for s in set {
         let region = s.region;
         board.on_snapshot(Some(region), s);
@@ -138,7 +144,11 @@ fn bad_snapshots_and_vehicles_are_dropped_and_counted() {
     let counts = rejections.snapshot();
     assert_eq!(counts.len(), 4, "{counts:?}");
     assert!(counts.keys().any(|r| r.contains("differs from the key")));
-    assert!(counts.keys().any(|r| r.contains("a region the city has not")));
+    assert!(
+        counts
+            .keys()
+            .any(|r| r.contains("a region the city has not"))
+    );
     assert!(counts.keys().any(|r| r.contains("a node the city has not")));
     assert!(counts.keys().any(|r| r.contains("fleet's size")));
 }
@@ -177,7 +187,10 @@ fn a_target_is_shown_while_its_vehicle_is_empty() {
     board.on_targets(Some(0), &batch);
     let v = view(&board);
     assert_eq!(v["vehicles"][0]["target"], goal, "idle vehicle 1");
-    assert!(v["vehicles"][5]["target"].is_null(), "vehicle 6 is to pick up");
+    assert!(
+        v["vehicles"][5]["target"].is_null(),
+        "vehicle 6 is to pick up"
+    );
     assert_eq!(rejections.total(), 1, "the unknown node");
     // Next tick: still idle, the target stays; then it carries a passenger.
     for s in snapshots(&city, 2) {
@@ -250,6 +263,7 @@ fn the_plan_is_shown_as_a_matrix_and_older_ones_are_stale() {
     let mut transfers = vec![0.0; 25];
     transfers[1] = 2.0; // 0 -> 1
     transfers[14] = 3.5; // 2 -> 4
+    transfers[6] = 4.0; // 1 stays in 1: not a transfer
     let plan = TransferPlan {
         step: 7,
         regions: 5,

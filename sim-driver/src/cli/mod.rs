@@ -41,7 +41,7 @@ enum Command {
     /// timing.json) into DIR.
     Network(network::NetworkArgs),
     /// Simulate a scenario under a policy, over Zenoh, and report the metrics.
-    Run(run::RunArgs),
+    Run(Box<run::RunArgs>),
     /// Collect data for the upper layer: run the fleet with coverage control
     /// and random transfer ratios every upper step, and record (u, w, y, e).
     Collect(collect::CollectArgs),
