@@ -106,7 +106,8 @@ fn the_dashboard_shows_a_live_run_in_a_real_browser() {
             "SKIPPED the browser part of the_dashboard_shows_a_live_run_in_a_real_browser: {why}"
         );
     }
-    let scratch = Scratch(std::env::temp_dir().join(format!("amod-dashboard-{}", std::process::id())));
+    let scratch =
+        Scratch(std::env::temp_dir().join(format!("amod-dashboard-{}", std::process::id())));
     std::fs::create_dir_all(&scratch.0).unwrap_or_else(|e| panic!("{e}"));
     let text = std::fs::read_to_string(SCENARIO).unwrap_or_else(|e| panic!("{e}"));
     let scenario = scratch.0.join("short.toml");
@@ -124,22 +125,33 @@ fn the_dashboard_shows_a_live_run_in_a_real_browser() {
 
     // The fleet with its dashboard, listening; the region nodes connect.
     let mut run = Command::new(binary("amod-sim"));
-    run.args(["run", "--policy", "lower", "--seed", "3", "--live", "--speed", SPEED])
-        .args(["--warmup", "idle", "--json", "--fleet", &fleet, "--listen", &endpoint])
-        .args(["--dashboard", &format!("127.0.0.1:{http_port}")])
-        .arg("--scenario")
-        .arg(&scenario)
-        .arg("--out")
-        .arg(&series)
-        .env("RUST_LOG", "warn")
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit());
+    run.args([
+        "run", "--policy", "lower", "--seed", "3", "--live", "--speed", SPEED,
+    ])
+    .args([
+        "--warmup", "idle", "--json", "--fleet", &fleet, "--listen", &endpoint,
+    ])
+    .args(["--dashboard", &format!("127.0.0.1:{http_port}")])
+    .arg("--scenario")
+    .arg(&scenario)
+    .arg("--out")
+    .arg(&series)
+    .env("RUST_LOG", "warn")
+    .stdin(Stdio::null())
+    .stdout(Stdio::piped())
+    .stderr(Stdio::inherit());
     let mut fleet_process = Processes(vec![run.spawn().unwrap_or_else(|e| panic!("{e}"))]);
     let mut nodes = Processes(Vec::new());
     for region in 0..5 {
         let node = Command::new(binary("amod-coverage"))
-            .args(["--region", &region.to_string(), "--fleet", &fleet, "--connect", &endpoint])
+            .args([
+                "--region",
+                &region.to_string(),
+                "--fleet",
+                &fleet,
+                "--connect",
+                &endpoint,
+            ])
             .arg("--scenario")
             .arg(&scenario)
             .env("RUST_LOG", "error")
@@ -155,7 +167,10 @@ fn the_dashboard_shows_a_live_run_in_a_real_browser() {
     // Serving from the first second: before the nodes are even up.
     let deadline = Instant::now() + Duration::from_secs(60);
     while get_json(&agent, &format!("{base}/api/state")).is_none() {
-        assert!(Instant::now() < deadline, "the dashboard does not serve on {base}");
+        assert!(
+            Instant::now() < deadline,
+            "the dashboard does not serve on {base}"
+        );
         if let Ok(Some(status)) = fleet_process.0[0].try_wait() {
             panic!("the run stopped before its dashboard served: {status}");
         }
@@ -212,7 +227,11 @@ fn the_dashboard_shows_a_live_run_in_a_real_browser() {
                 // The page while the run goes on: its picture, and its log
                 // (read before the run ends, when the stream is cut).
                 let ready = browser.eval("return document.body.dataset.ready === 'true' && [document.getElementById('vehicle-count').textContent, document.getElementById('region-count').textContent, document.getElementById('phase').textContent];");
-                assert_eq!(ready[0].as_str(), Some("300"), "vehicles on the map: {ready}");
+                assert_eq!(
+                    ready[0].as_str(),
+                    Some("300"),
+                    "vehicles on the map: {ready}"
+                );
                 assert_eq!(ready[1].as_str(), Some("5"), "regions on the map: {ready}");
                 let shot = scratch.0.with_extension("png");
                 std::fs::write(&shot, browser.screenshot()).unwrap_or_else(|e| panic!("{e}"));
@@ -224,7 +243,10 @@ fn the_dashboard_shows_a_live_run_in_a_real_browser() {
                 let severe: Vec<&(String, String)> =
                     log.iter().filter(|(level, _)| level == "SEVERE").collect();
                 assert!(severe.is_empty(), "console errors on the page: {severe:?}");
-                eprintln!("dashboard test: {} browser log entries, none SEVERE", log.len());
+                eprintln!(
+                    "dashboard test: {} browser log entries, none SEVERE",
+                    log.len()
+                );
                 checked_page = true;
             }
         }
@@ -244,13 +266,26 @@ fn the_dashboard_shows_a_live_run_in_a_real_browser() {
     eprintln!("dashboard test: region node 2 SIGKILLed, /api/state says gone after {gone_after:?}");
     if browser.is_some() {
         let page = page_gone_after.unwrap_or_else(|| panic!("the page never showed region 2 gone"));
-        assert!(page <= LEASE + Duration::from_secs(1), "page shows gone after {page:?}");
+        assert!(
+            page <= LEASE + Duration::from_secs(1),
+            "page shows gone after {page:?}"
+        );
         assert!(checked_page);
         // The series advanced while the page was open.
-        let first = page_points.iter().find(|p| p.1 > 0).copied().unwrap_or_default();
+        let first = page_points
+            .iter()
+            .find(|p| p.1 > 0)
+            .copied()
+            .unwrap_or_default();
         let last = page_points.last().copied().unwrap_or_default();
-        assert!(last.0 > first.0 + 10 && last.1 > first.1 + 10, "updates, points: {first:?} → {last:?}");
-        eprintln!("dashboard test: page shows gone after {page:?}; updates {} → {}, answer-rate points {} → {}", first.0, last.0, first.1, last.1);
+        assert!(
+            last.0 > first.0 + 10 && last.1 > first.1 + 10,
+            "updates, points: {first:?} → {last:?}"
+        );
+        eprintln!(
+            "dashboard test: page shows gone after {page:?}; updates {} → {}, answer-rate points {} → {}",
+            first.0, last.0, first.1, last.1
+        );
     }
 
     // /api/state = the fleet's own counts at the same tick: tick s is at
@@ -264,11 +299,17 @@ fn the_dashboard_shows_a_live_run_in_a_real_browser() {
             continue;
         }
         let minute = (seconds - 600) / 60;
-        let Some(own) = fleet_minutes.get(&minute) else { continue };
+        let Some(own) = fleet_minutes.get(&minute) else {
+            continue;
+        };
         assert_eq!(counts, own, "tick {tick} (minute {minute} of the window)");
         compared += 1;
     }
-    assert!(compared >= 10, "only {compared} ticks compared of {}", samples.len());
+    assert!(
+        compared >= 10,
+        "only {compared} ticks compared of {}",
+        samples.len()
+    );
     eprintln!(
         "dashboard test: /api/state = the fleet's counts at {compared} ticks; answer rate {}",
         report["answer_rate"]

@@ -240,16 +240,18 @@ impl FleetLoop<'_> {
             }
             // Nobody is expected: anything that comes is ignored.
             ClockMode::Lockstep { .. } => while self.bus.targets.try_recv().is_some() {},
-            ClockMode::Live { .. } => answers::take_live_regions(
-                &mut self.bus,
-                self.sim,
-                tick,
-                expected,
-                applied,
-                &mut self.last_applied,
-                &mut self.stats,
-            )
-            .await,
+            ClockMode::Live { .. } => {
+                answers::take_live_regions(
+                    &mut self.bus,
+                    self.sim,
+                    tick,
+                    expected,
+                    applied,
+                    &mut self.last_applied,
+                    &mut self.stats,
+                )
+                .await
+            }
         }
         Ok(())
     }

@@ -62,7 +62,10 @@ impl Browser {
         let base = format!("http://127.0.0.1:{port}");
         let deadline = Instant::now() + Duration::from_secs(20);
         while agent.get(format!("{base}/status")).call().is_err() {
-            assert!(Instant::now() < deadline, "chromedriver does not answer on {base}");
+            assert!(
+                Instant::now() < deadline,
+                "chromedriver does not answer on {base}"
+            );
             std::thread::sleep(Duration::from_millis(100));
         }
         let profile = super::support::Scratch(
@@ -135,7 +138,11 @@ impl Browser {
 
     /// Opens `url` (returns at DOMContentLoaded).
     pub fn open(&self, url: &str) {
-        self.call("POST", &self.session_path("/url"), Some(json!({"url": url})));
+        self.call(
+            "POST",
+            &self.session_path("/url"),
+            Some(json!({"url": url})),
+        );
     }
 
     /// Runs `script` (a function body) in the page; what it returns.
