@@ -39,6 +39,5 @@ services:
     <<: *host
     environment:
       RUST_LOG: info
-      # On the host's network: its loopback only (the published port of
-      # compose.yaml does not apply there).
+      # On the host's network: its loopback only.
       AMOD_DASHBOARD_HTTP: 127.0.0.1:${AMOD_DASHBOARD_PORT:-8080}

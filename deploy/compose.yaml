@@ -10,9 +10,9 @@
 # only to it, so the one-shot `collect` finishing does not stop the stack.)
 # `collect` records the DeePC data first (one to two minutes at the paper's
 # T_d = 3000); `fleet` then runs the simulation, prints its metrics as JSON
-# and exits, which stops the others. The dashboard serves the live page on
-# http://127.0.0.1:8080/ meanwhile (docs/dashboard.md). Variables (with
-# their defaults):
+# and exits, which stops the others. The dashboard serves the live page
+# meanwhile (docs/dashboard.md; on http://127.0.0.1:8080/ of the host with
+# compose.host.yaml). Variables (with their defaults):
 #   AMOD_SCENARIO   scenario file inside the image (scenarios/builtin.toml)
 #   AMOD_SEED       seed of the fleet and the requests (1)
 #   AMOD_FLEET      deployment name, the key prefix amod/<name>/ (default)
@@ -20,7 +20,8 @@
 #                   (./data; a relative path is taken from this file's
 #                   directory; only scenarios with data files need it)
 #   AMOD_SECRETS    host directory of the credentials (./secrets)
-#   AMOD_DASHBOARD_PORT  host loopback port of the dashboard (8080)
+#   AMOD_DASHBOARD_PORT  the dashboard's port on the host's loopback, with
+#                   compose.host.yaml (8080)
 # No top-level `name:` (Compose 1.29, Debian's, refuses it): give the project
 # name with -p. compose.host.yaml puts every container on the host's network
 # (deploy/smoke.sh uses it). tests/tests/deploy.rs runs these very commands
@@ -108,18 +109,18 @@ services:
   dashboard:
     <<: *amod
     restart: on-failure
-    # The live page of the deployment (docs/dashboard.md), on the host at
-    # http://127.0.0.1:${AMOD_DASHBOARD_PORT:-8080}/ (published on the
-    # host's loopback only). It only listens: the router lets its user
-    # subscribe and refuses every put of it.
+    # The live page of the deployment (docs/dashboard.md), on port 8080 of
+    # the compose network. No port published, as for the router (Compose
+    # 1.29 cannot drop one in an override, and refuses one on the host's
+    # network): with compose.host.yaml it serves on the host's loopback,
+    # http://127.0.0.1:${AMOD_DASHBOARD_PORT:-8080}/. It only listens: the
+    # router lets its user subscribe and refuses every put of it.
     command: ["amod-dashboard", "--scenario", "${AMOD_SCENARIO:-scenarios/builtin.toml}", "--fleet", "${AMOD_FLEET:-default}", "--config", "/etc/amod/client.json5", "--zenoh-user", "dashboard", "--zenoh-password-file", "/run/amod/secrets/dashboard.password"]
     environment:
       RUST_LOG: info
       # Inside the container every interface; compose.host.yaml makes it
       # the host's loopback.
       AMOD_DASHBOARD_HTTP: 0.0.0.0:8080
-    ports:
-      - "127.0.0.1:${AMOD_DASHBOARD_PORT:-8080}:8080"
 
   fleet:
     <<: *amod
