@@ -75,6 +75,29 @@ fn board(city: &Arc<City>) -> (Board, Rejections) {
     (Board::new(city.clone(), rejections.clone()), rejections)
 }
 
+/// Every snapshot of `set`, each on its own region's key.
+fn feed(board: &mut Board, set: Vec<RegionVehicles>) {
+    for s in set {
+        let region = s.region;
+        board.on_snapshot(Some(region), s);
+    }
+}
+
+/// A solved plan of step `step` moving `transfers` (5 × 5).
+fn plan(step: u64, transfers: Vec<f64>) -> TransferPlan {
+    TransferPlan {
+        step,
+        regions: 5,
+        transfers,
+        ratios: vec![0.0; 25],
+        status: SolverStatus::Solved as i32,
+        objective: 1.0,
+        optimum: vec![],
+        solve_time_us: 12_300,
+        epoch: 1,
+    }
+}
+
 fn view(board: &Board) -> serde_json::Value {
     serde_json::to_value(StateView::of(board, "test", 1, None, 0)).expect("json")
 }
@@ -85,10 +108,7 @@ fn a_tick_is_shown_once_every_region_snapshot_is_in() {
     let (mut board, rejections) = board(&city);
     let mut set = snapshots(&city, 3);
     let last = set.pop().expect("five");
-    for s in set {
-        let region = s.region;
-        board.on_snapshot(Some(region), s);
-    }
+    feed(&mut board, set);
     assert_eq!(
         board.fleet().vehicles.len(),
         0,
@@ -110,10 +130,7 @@ fn a_tick_is_shown_once_every_region_snapshot_is_in() {
     assert_eq!(v["series"]["tick"], serde_json::json!([3]));
     assert_eq!(rejections.total(), 0);
     // An older tick completing later is stale.
-    for s in snapshots(&city, 2) {
-        let region = s.region;
-        board.on_snapshot(Some(region), s);
-    }
+    feed(&mut board, snapshots(&city, 2));
     assert_eq!(board.fleet().tick, 3);
 }
 
@@ -136,10 +153,7 @@ fn bad_snapshots_and_vehicles_are_dropped_and_counted() {
     set[3]
         .vehicles
         .push(vehicle(&city, 11, 3, VehicleStatus::Idle));
-    for s in set {
-        let region = s.region;
-        board.on_snapshot(Some(region), s);
-    }
+    feed(&mut board, set);
     assert_eq!(board.fleet().vehicles.len(), 10);
     let counts = rejections.snapshot();
     assert_eq!(counts.len(), 4, "{counts:?}");
@@ -157,10 +171,7 @@ fn bad_snapshots_and_vehicles_are_dropped_and_counted() {
 fn a_target_is_shown_while_its_vehicle_is_empty() {
     let city = city();
     let (mut board, rejections) = board(&city);
-    for s in snapshots(&city, 1) {
-        let region = s.region;
-        board.on_snapshot(Some(region), s);
-    }
+    feed(&mut board, snapshots(&city, 1));
     let goal = node_in(&city, 0, 40);
     let batch = TargetBatch {
         tick_seq: 1,
@@ -193,17 +204,11 @@ fn a_target_is_shown_while_its_vehicle_is_empty() {
     );
     assert_eq!(rejections.total(), 1, "the unknown node");
     // Next tick: still idle, the target stays; then it carries a passenger.
-    for s in snapshots(&city, 2) {
-        let region = s.region;
-        board.on_snapshot(Some(region), s);
-    }
+    feed(&mut board, snapshots(&city, 2));
     assert_eq!(view(&board)["vehicles"][0]["target"], goal);
     let mut set = snapshots(&city, 3);
     set[0].vehicles[0].status = VehicleStatus::Occupied as i32;
-    for s in set {
-        let region = s.region;
-        board.on_snapshot(Some(region), s);
-    }
+    feed(&mut board, set);
     assert!(view(&board)["vehicles"][0]["target"].is_null());
 }
 
@@ -238,19 +243,13 @@ fn the_answer_rate_and_wait_are_of_the_sliding_hour() {
     // Tick 11: its events happened in the step before, 285 s on average.
     board.on_events(&events(11, 3, 1, &[225_000]));
     board.on_events(&events(11, 3, 1, &[225_000])); // again: ignored
-    for s in snapshots(&city, 11) {
-        let region = s.region;
-        board.on_snapshot(Some(region), s);
-    }
+    feed(&mut board, snapshots(&city, 11));
     let v = view(&board);
     assert_eq!(v["series"]["answer_rate"], serde_json::json!([0.75]));
     assert_eq!(v["series"]["mean_wait_s"], serde_json::json!([60.0]));
     // An hour (120 ticks) later tick 11 is out of the window.
     board.on_events(&events(131, 1, 1, &[]));
-    for s in snapshots(&city, 131) {
-        let region = s.region;
-        board.on_snapshot(Some(region), s);
-    }
+    feed(&mut board, snapshots(&city, 131));
     let v = view(&board);
     assert_eq!(v["series"]["answer_rate"][1], 0.5);
     assert!(v["series"]["mean_wait_s"][1].is_null());
@@ -264,17 +263,7 @@ fn the_plan_is_shown_as_a_matrix_and_older_ones_are_stale() {
     transfers[1] = 2.0; // 0 -> 1
     transfers[14] = 3.5; // 2 -> 4
     transfers[6] = 4.0; // 1 stays in 1: not a transfer
-    let plan = TransferPlan {
-        step: 7,
-        regions: 5,
-        transfers: transfers.clone(),
-        ratios: vec![0.0; 25],
-        status: SolverStatus::Solved as i32,
-        objective: 1.0,
-        optimum: vec![],
-        solve_time_us: 12_300,
-        epoch: 1,
-    };
+    let plan = plan(7, transfers);
     board.on_plan(&plan);
     board.on_plan(&TransferPlan {
         step: 6,
@@ -349,23 +338,10 @@ fn a_day_of_ticks_keeps_the_state_bounded() {
         if tick % 97 == 0 {
             set.pop();
         }
-        for s in set {
-            let region = s.region;
-            board.on_snapshot(Some(region), s);
-        }
+        feed(&mut board, set);
         board.on_events(&events(tick, 1, 0, &[0]));
         if tick % 20 == 1 {
-            board.on_plan(&TransferPlan {
-                step: tick / 20 + 1,
-                regions: 5,
-                transfers: vec![1.0; 25],
-                ratios: vec![0.0; 25],
-                status: SolverStatus::Solved as i32,
-                objective: 1.0,
-                optimum: vec![],
-                solve_time_us: 1,
-                epoch: 1,
-            });
+            board.on_plan(&plan(tick / 20 + 1, vec![1.0; 25]));
         }
     }
     assert_eq!(board.series().len(), SERIES_POINTS);
