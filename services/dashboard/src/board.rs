@@ -5,7 +5,7 @@
 //! fleet, bounded series ([`crate::series`]), the last plan, at most
 //! [`MAX_NODES`] nodes.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::sync::Arc;
 
 use amod_bus::Rejections;
@@ -151,10 +151,11 @@ impl Board {
     /// A new run starts: forgets the last one (who is alive, and the
     /// dashboard's own refusals, stay).
     pub fn start_run(&mut self) {
-        let presence = std::mem::take(&mut self.presence);
+        let (presence, version) = (std::mem::take(&mut self.presence), self.version);
         *self = Self::new(self.city.clone(), self.rejections.clone());
         self.presence = presence;
-        self.version = 1;
+        // Onwards, never back: the loop publishes when it differs.
+        self.version = version + 1;
     }
 
     /// Counts a refusal of the loop's (another run, …).
@@ -264,12 +265,12 @@ impl Board {
                 .count("region/*/vehicles: vehicle id in two regions' snapshots");
         }
         // Targets stay while the vehicle is empty; they go with a passenger.
-        let empty: HashMap<u32, ()> = vehicles
+        let empty: HashSet<u32> = vehicles
             .iter()
             .filter(|v| is_empty(v.state))
-            .map(|v| (v.id, ()))
+            .map(|v| v.id)
             .collect();
-        self.targets.retain(|id, _| empty.contains_key(id));
+        self.targets.retain(|id, _| empty.contains(id));
         for v in &mut vehicles {
             v.target = self.targets.get(&v.id).copied();
         }

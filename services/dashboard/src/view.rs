@@ -8,7 +8,7 @@ use amod_city::City;
 use amod_proto::v1::{SolverStatus, VehicleStatus};
 use serde::Serialize;
 
-use crate::board::{Board, is_empty};
+use crate::board::Board;
 
 /// The road network and its regions, for the map.
 #[derive(Debug, Serialize)]
@@ -271,7 +271,7 @@ impl StateView {
                     id: v.id,
                     node: v.node,
                     state: state_name(v.state),
-                    target: v.target.filter(|_| is_empty(v.state)),
+                    target: v.target,
                     region: v.region,
                 })
                 .collect(),
