@@ -7,7 +7,9 @@
 //! - `regions.json`: each node's region, `L^IJ`, Φ and the paper match
 //!   ([`RegionsFile`], from the [`NetworkReport`] already computed);
 //! - `timing.json`: the periods, the warm-up and the tick numbering
-//!   ([`TimingFile`]).
+//!   ([`TimingFile`]);
+//! - `run.json`, `requests.csv`, `fleet.csv`: the run of one seed, for an
+//!   outside simulator to replay ([`Replay`]).
 //!
 //! Building the files is pure (no clock); [`write`] puts them in a
 //! directory, each through a temporary file renamed into place, so that a
@@ -20,6 +22,7 @@ use amod_city::{City, Scenario};
 use serde::{Deserialize, Serialize};
 
 use crate::network_report::{NetworkReport, RegionSummary};
+use crate::replay::{FLEET_FILE, REQUESTS_FILE, RUN_FILE, Replay};
 
 /// The GraphML file's name in the export directory.
 pub const NETWORK_FILE: &str = "network.graphml";
@@ -263,7 +266,7 @@ impl TimingFile {
     }
 }
 
-/// The three files, built in memory.
+/// The six files, built in memory.
 #[derive(Debug, Clone)]
 pub struct Export {
     /// `network.graphml`.
@@ -272,15 +275,19 @@ pub struct Export {
     pub regions: RegionsFile,
     /// `timing.json`.
     pub timing: TimingFile,
+    /// `run.json`, `requests.csv`, `fleet.csv`.
+    pub replay: Replay,
 }
 
 impl Export {
-    /// The export of `city`, reusing the figures of its `report`.
-    pub fn new(city: &City, report: &NetworkReport) -> Self {
+    /// The export of `city` for the run with `seed`, reusing the figures of
+    /// its `report`.
+    pub fn new(city: &City, report: &NetworkReport, seed: u64) -> Self {
         Self {
             graphml: amod_city::export::network_graphml(&city.network),
             regions: RegionsFile::new(city, report),
             timing: TimingFile::new(&city.scenario),
+            replay: Replay::new(city, seed),
         }
     }
 }
@@ -300,17 +307,22 @@ pub fn prepare_dir(dir: &Path) -> Result<(), ExportError> {
     Ok(())
 }
 
-/// Writes the three files into `dir` (created if missing); returns their
-/// paths, in the order `network.graphml`, `regions.json`, `timing.json`.
+/// Writes the six files into `dir` (created if missing); returns their
+/// paths, in the order `network.graphml`, `regions.json`, `timing.json`,
+/// `run.json`, `requests.csv`, `fleet.csv`.
 pub fn write(dir: &Path, export: &Export) -> Result<Vec<PathBuf>, ExportError> {
     prepare_dir(dir)?;
     let regions = pretty(REGIONS_FILE, &export.regions)?;
     let timing = pretty(TIMING_FILE, &export.timing)?;
-    let mut written = Vec::with_capacity(3);
+    let run = pretty(RUN_FILE, &export.replay.run)?;
+    let mut written = Vec::with_capacity(6);
     for (name, text) in [
         (NETWORK_FILE, export.graphml.as_str()),
         (REGIONS_FILE, regions.as_str()),
         (TIMING_FILE, timing.as_str()),
+        (RUN_FILE, run.as_str()),
+        (REQUESTS_FILE, export.replay.requests_csv.as_str()),
+        (FLEET_FILE, export.replay.fleet_csv.as_str()),
     ] {
         let path = dir.join(name);
         let temporary = dir.join(format!(".{name}.tmp"));

@@ -8,6 +8,7 @@ pub mod export;
 pub mod figures;
 pub mod launch;
 pub mod network_report;
+pub mod replay;
 pub mod run;
 pub mod stand_in;
 pub mod sweep;

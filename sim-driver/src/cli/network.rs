@@ -22,9 +22,12 @@ pub struct NetworkArgs {
     /// ids as on the wire, x/y, edge length, speed_kph and travel_time in
     /// seconds), regions.json (each node's region, L^IJ, Φ, the paper match)
     /// and timing.json (T_l, T_u, N, T_ini, T_m, T_w, the warm-up, the
-    /// window, the tick numbering). See docs/protocol.md, "The city,
-    /// exported". The report is printed as usual; the files written are
-    /// listed on stderr.
+    /// window, the tick numbering); and the run of --seed an outside
+    /// simulator replays: run.json, requests.csv (the request stream
+    /// `amod-sim run --seed` issues: id, issue_s, origin, destination) and
+    /// fleet.csv (each vehicle's initial node). See docs/protocol.md, "The
+    /// city, exported". The report is printed as usual; the files written
+    /// are listed on stderr.
     #[arg(long, value_name = "DIR")]
     export: Option<std::path::PathBuf>,
 }
@@ -40,7 +43,7 @@ pub fn run(args: &NetworkArgs) -> anyhow::Result<()> {
     let seed = args.seed.unwrap_or(city.scenario.seeds[0]);
     let report = NetworkReport::new(&city, seed);
     if let Some(dir) = &args.export {
-        let written = export::write(dir, &Export::new(&city, &report))?;
+        let written = export::write(dir, &Export::new(&city, &report, seed))?;
         for path in written {
             eprintln!("wrote {}", path.display());
         }

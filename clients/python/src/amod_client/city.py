@@ -10,12 +10,15 @@ _NS = "{http://graphml.graphdrawing.org/xmlns}"
 
 
 class City:
-    """Nodes (wire ids), directed edges with travel times, regions, timing."""
+    """Nodes (wire ids), directed edges with travel times and lengths,
+    regions, timing."""
 
     def __init__(self, directory):
         directory = pathlib.Path(directory)
         self.position: dict[int, tuple[float, float]] = {}
         self.out_edges: dict[int, list[tuple[int, float]]] = {}
+        # Every edge's length in metres, by (source, target), in file order.
+        self.length: dict[tuple[int, int], float] = {}
         self._read_graphml(directory / "network.graphml")
         regions = json.loads((directory / "regions.json").read_text())
         self.region_count: int = regions["count"]
@@ -38,6 +41,7 @@ class City:
             data = {names[d.get("key")]: d.text for d in edge.iter(f"{_NS}data")}
             source, target = int(edge.get("source")), int(edge.get("target"))
             self.out_edges.setdefault(source, []).append((target, float(data["travel_time"])))
+            self.length[(source, target)] = float(data["length"])
 
     def fastest_path(self, source: int, target: int) -> list[int]:
         """The nodes of a fastest path from ``source`` to ``target`` (both

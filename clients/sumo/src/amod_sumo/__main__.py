@@ -1,0 +1,5 @@
+import sys
+
+from amod_sumo.cli import main
+
+sys.exit(main())
