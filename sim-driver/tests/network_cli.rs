@@ -347,11 +347,58 @@ fn exported_city_reimports_as_the_same_network() {
     assert_eq!(timing.warmup.ticks, 700);
     assert_eq!(timing.ticks.first_upper_due_seq, 21);
 
+    // run.json, requests.csv, fleet.csv: the run of the scenario's first
+    // seed, as `amod-sim run` issues and places it.
+    let run: sim_driver::replay::RunFile =
+        serde_json::from_value(read_json(&out.join("run.json")))
+            .unwrap_or_else(|e| panic!("run.json: {e}"));
+    let requests = city.requests(1);
+    assert_eq!((run.seed, run.vehicles), (1, 300));
+    assert_eq!(run.requests, requests.len());
+    let osm = |node: u32| city.network.node(node).osm_id;
+    let rows = csv_rows(&out.join("requests.csv"), "id,issue_s,origin,destination");
+    assert_eq!(rows.len(), requests.len());
+    for (row, request) in rows.iter().zip(&requests) {
+        let issue_s: f64 = row[1].parse().unwrap_or(f64::NAN);
+        assert_eq!(row[0], request.id.to_string());
+        assert_eq!(issue_s.to_bits(), request.issue_s.to_bits(), "issue time of {}", row[0]);
+        assert_eq!(row[2], osm(request.origin).to_string());
+        assert_eq!(row[3], osm(request.destination).to_string());
+    }
+    let fleet = amod_sim_core::sim::uniform_fleet(&city, 300, 1);
+    let rows = csv_rows(&out.join("fleet.csv"), "vehicle,node");
+    let expected: Vec<Vec<String>> = fleet
+        .iter()
+        .enumerate()
+        .map(|(i, &n)| vec![(i + 1).to_string(), osm(n).to_string()])
+        .collect();
+    assert_eq!(rows, expected);
+    // Prefix-stable: a run of the first hour from time 0 (no warm-up)
+    // issues exactly the first hour of the file.
+    let mut hour = builtin.clone();
+    hour.time.warmup_s = 0.0;
+    hour.time.window_s = 3600.0;
+    let short = City::load(&hour, None).unwrap_or_else(|e| panic!("one hour: {e}"));
+    let first_hour = short.requests(1);
+    assert!(first_hour.len() > 1000 && first_hour.len() < requests.len());
+    assert_eq!(first_hour[..], requests[..first_hour.len()]);
+
     // A scenario that would rescale the file's fixed times is refused.
     let calibrated = dir.join("calibrated.toml");
     let output = network_of_graphml(&calibrated, &graphml, "offered_load = 0.8\n");
     assert_user_error(&output, "network.offered_load");
     assert_user_error(&output, "travel_time");
+}
+
+/// The rows of a CSV file with the `header` line, as fields.
+fn csv_rows(path: &Path, header: &str) -> Vec<Vec<String>> {
+    let text = std::fs::read_to_string(path)
+        .unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()));
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some(header), "{}", path.display());
+    lines
+        .map(|line| line.split(',').map(String::from).collect())
+        .collect()
 }
 
 #[test]
