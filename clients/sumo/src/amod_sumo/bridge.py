@@ -37,6 +37,8 @@ class Vehicle:
     """One vehicle of the fleet, as the bridge keeps it."""
 
     id: int
+    # The wire's status. A coverage move is IDLE (staying in the region), as
+    # amod's own fleet reports it; a transfer or LP move is RELOCATING.
     status: int = IDLE
     reason: int = 0  # the target's reason while it follows one (0: none)
     destination: int = 0  # the node it drives to, 0 when none
@@ -47,11 +49,6 @@ class Vehicle:
 
     def available(self) -> bool:
         return self.status in (IDLE, RELOCATING)
-
-    def wire_status(self) -> int:
-        # A coverage move is staying in the region: idle, as amod's own
-        # fleet reports it.
-        return self.status
 
 
 @dataclasses.dataclass
@@ -121,12 +118,14 @@ class Bridge:
 
     def step(self) -> None:
         started = time.perf_counter()
-        arrived, lost = self.sumo.step()
+        arrived, _lost = self.sumo.step()
         stepped = time.perf_counter()
         self.timing["sumo_s"] += stepped - started
         self.steps += 1
         now = self.now_s()
-        for vehicle_id in arrived + lost:
+        # A vehicle SUMO lost is parked again where its route ended; it
+        # arrives when that stop begins.
+        for vehicle_id in arrived:
             self.arrive(self.vehicles[vehicle_id - 1], now)
         while self.next_request < len(self.requests) and self.requests[self.next_request].issue_s < now:
             request = self.requests[self.next_request]
@@ -217,7 +216,7 @@ class Bridge:
             p = self.sumo.position(v.id)
             out[self.city.region_of[p.next_node]].vehicles.append(fleet_pb2.VehicleState(
                 id=v.id, node=p.node, next_node=p.next_node, eta_s=p.remaining_s,
-                status=v.wire_status(), newly_empty=v.newly_empty, target_node=v.destination))
+                status=v.status, newly_empty=v.newly_empty, target_node=v.destination))
             v.newly_empty = False
         return out
 
@@ -234,10 +233,11 @@ class Bridge:
         self.counts.targets_applied += 1
         p = self.sumo.position(v.id)
         if target.reason == REASON.TARGET_REASON_STAY:
+            # Stop at the end of the edge it is on (amod's rule).
             v.status, v.reason = IDLE, 0
             if not self.sumo.parked[v.id]:
                 self.send(v, p.next_node, now)
-            v.reason, v.destination = 0, 0
+            v.destination = 0
             return
         if target.reason == v.reason and target.node == v.destination:
             self.counts.targets_kept += 1
