@@ -165,7 +165,7 @@ class Bridge:
         """Drives ``v`` to ``node``; one standing there arrives at once."""
         v.destination = node
         try:
-            trip_s = self.sumo.drive_to(v.id, node)
+            trip_s = self.sumo.drive_to(v.id, node, follow=v.available())
         except Exception:  # a TraCI refusal: the vehicle stays as it is
             self.counts.command_errors += 1
             return
@@ -210,6 +210,7 @@ class Bridge:
     # -- the tick ---------------------------------------------------------
 
     def snapshots(self, seq: int, epoch: int) -> list[fleet_pb2.RegionVehicles]:
+        self.sumo.refresh(v.id for v in self.vehicles)
         out = [fleet_pb2.RegionVehicles(tick_seq=seq, region=r, epoch=epoch, fleet_size=len(self.vehicles))
                for r in range(self.city.region_count)]
         for v in self.vehicles:

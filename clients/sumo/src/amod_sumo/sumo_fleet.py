@@ -25,6 +25,7 @@ from traci.exceptions import TraCIException
 
 from amod_client.city import City
 from amod_sumo.network import binary, edge_id
+from amod_sumo.routes import FastestPaths
 
 # A parking stop that outlasts any run, seconds.
 PARK_S = 1e9
@@ -45,6 +46,7 @@ class SumoFleet:
     def __init__(self, city: City, net: str, *, seed: int, step_s: float = 1.0,
                  log: str | None = None, label: str = "amod", extra: list[str] | None = None):
         self.city, self.step_s, self.label = city, step_s, label
+        self.paths = FastestPaths(city)
         command = [binary("sumo"), "-n", str(net), "--step-length", str(step_s), "--seed", str(seed),
                    "--no-step-log", "true", "--begin", "0", "--time-to-teleport", "300",
                    "--collision.action", "warn", "--no-warnings", "true"]
@@ -66,7 +68,8 @@ class SumoFleet:
             edge_id(s, t): (s, t) for (s, t) in city.length}
         self._where: dict[int, tuple[tuple[int, int], float]] = {}  # vehicle -> edge, lane position
         self.parked: dict[int, bool] = {}
-        self._watched: set[int] = set()
+        self._watched: set[int] = set()  # driving vehicles read every step
+        self._route_end: dict[int, tuple[int, int]] = {}  # the edge each vehicle parks on next
         self._lengths: dict[tuple[int, int], float] = {}
         self._routes = 0
         self.teleports = 0
@@ -90,6 +93,7 @@ class SumoFleet:
         self.sumo.vehicle.add(name, route, typeID="amod", depart="now", departPos="stop")
         self._park_at_end(name, edge)
         self._where[vehicle] = (edge, self.length(edge))
+        self._route_end[vehicle] = edge
         self.parked[vehicle] = False
 
     def step(self) -> tuple[list[int], list[int]]:
@@ -106,16 +110,30 @@ class SumoFleet:
                 self._where[int(name[1:])] = (edge, values[tc.VAR_LANEPOSITION])
         arrived = [int(n[1:]) for n in events.get(tc.VAR_STOP_STARTING_VEHICLES_IDS, ())]
         for vehicle in arrived:
-            # Parked, it stays where it is: no need to hear from SUMO.
+            # Parked at its route's end, it stays there: no need to hear
+            # from SUMO.
             self.parked[vehicle] = True
+            edge = self._route_end[vehicle]
+            self._where[vehicle] = (edge, self.length(edge))
             self._watch(vehicle, False)
         lost = [int(n[1:]) for n in events.get(tc.VAR_ARRIVED_VEHICLES_IDS, ())]
         for vehicle in lost:
             self._watched.discard(vehicle)  # SUMO ended its subscription
-            edge, _ = self._where[vehicle]
             self.reinserted += 1
-            self.place(vehicle, edge[1])
+            self.place(vehicle, self._route_end[vehicle][1])
         return arrived, lost
+
+    def refresh(self, vehicles) -> None:
+        """Reads the position of every driving vehicle of ``vehicles`` that
+        is not followed every step (one serving a passenger or driving to a
+        pickup needs it only at a tick)."""
+        for vehicle in vehicles:
+            if self.parked[vehicle] or vehicle in self._watched:
+                continue
+            name = self.name(vehicle)
+            edge = self.edge_of.get(self.sumo.vehicle.getRoadID(name))
+            if edge is not None:
+                self._where[vehicle] = (edge, self.sumo.vehicle.getLanePosition(name))
 
     def position(self, vehicle: int) -> Position:
         """Where ``vehicle`` is, in the city's terms."""
@@ -126,26 +144,29 @@ class SumoFleet:
         return Position(node=source, next_node=target,
                         remaining_s=self.city.edge_time(source, target) * share)
 
-    def drive_to(self, vehicle: int, node: int) -> float:
+    def drive_to(self, vehicle: int, node: int, follow: bool) -> float:
         """Sends ``vehicle`` to park at ``node`` along the city's fastest
         path from the next node on its way; returns the city's time for the
-        trip. A vehicle standing at ``node`` stays."""
+        trip. A vehicle standing at ``node`` stays. With ``follow`` its
+        position is read every step on the way (an empty vehicle, which
+        matching may pick), else only when :meth:`refresh` asks."""
+        self.refresh((vehicle,))
         edge, _ = self._where[vehicle]
         position = self.position(vehicle)
         if self.parked[vehicle] and position.node == node:
             return 0.0
-        path = self.city.fastest_path(position.next_node, node)
+        path = self.paths.path(position.next_node, node)
         route = [edge] + list(zip(path, path[1:]))
         trip_s = position.remaining_s + sum(self.city.edge_time(s, t) for s, t in route[1:])
         name = self.name(vehicle)
         if self.parked[vehicle]:
             self.sumo.vehicle.resume(name)
             self.parked[vehicle] = False
-            self._watch(vehicle, True)
         else:
             with contextlib.suppress(TraCIException):
                 self.sumo.vehicle.replaceStop(name, 0, "")
-        self._route_and_park(name, route)
+        self._watch(vehicle, follow)
+        self._route_end[vehicle] = self._route_and_park(name, route)
         return trip_s
 
     def _watch(self, vehicle: int, on: bool) -> None:
@@ -161,14 +182,14 @@ class SumoFleet:
             self.sumo.vehicle.unsubscribe(name)
             self._watched.discard(vehicle)
 
-    def _route_and_park(self, name: str, route: list[tuple[int, int]]) -> None:
+    def _route_and_park(self, name: str, route: list[tuple[int, int]]) -> int:
         """Gives ``name`` the route and a parking stop at its end; when SUMO
         cannot stop it there (too close to brake), it drives a loop out of
-        the end node and back first."""
+        the end node and back first. Returns the edge it will park on."""
         self.sumo.vehicle.setRoute(name, [edge_id(*e) for e in route])
         try:
             self._park_at_end(name, route[-1])
-            return
+            return route[-1]
         except TraCIException:
             pass
         end = route[-1][1]
@@ -181,7 +202,7 @@ class SumoFleet:
                 except TraCIException:
                     continue
                 self.stop_fallbacks += 1
-                return
+                return looped[-1]
         raise RuntimeError(f"SUMO cannot park {name} at node {end}")
 
     def _park_at_end(self, name: str, edge: tuple[int, int]) -> None:
