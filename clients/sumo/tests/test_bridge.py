@@ -73,6 +73,10 @@ class SumoDrivesOurNodesControl(unittest.TestCase):
             self.assertGreater(summary["answer_rate"], 0.5)
             self.assertEqual(summary["sumo"]["command_errors"], 0)
             self.assertEqual(summary["sumo"]["reinserted"], 0)
+            t = summary["targets"]
+            self.assertEqual(t["received"], t["refused"] + t["skipped"] + t["applied"])
+            self.assertEqual(t["applied"], t["stays"] + t["at_target"] + t["kept"] + t["moves"])
+            self.assertLessEqual(t["reached"] + t["interrupted"] + t["superseded"], t["moves"])
         self.assertEqual(none["targets"]["received"], 0)
         # Lockstep: every tick answered by every region; targets applied as
         # SUMO routes and reached in SUMO; nothing refused either way.

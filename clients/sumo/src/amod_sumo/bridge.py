@@ -62,13 +62,20 @@ class Counts:
     wait_s: float = 0.0
     late_pickups: int = 0  # picked up after T_w (SUMO slower than the city's times)
     delivered: int = 0
+    # Targets: received = refused + skipped + applied; applied = stays +
+    # at_target + kept + moves; a move ends reached, interrupted (matched on
+    # its way), superseded (another target first) or still on its way.
     targets_received: int = 0
-    targets_applied: int = 0
-    targets_kept: int = 0  # the same target again: nothing to change in SUMO
-    targets_skipped: int = 0  # the vehicle was no longer empty
     targets_refused: int = 0  # unknown vehicle or node
+    targets_skipped: int = 0  # the vehicle was no longer empty
+    targets_applied: int = 0
+    targets_stays: int = 0  # TARGET_REASON_STAY
+    targets_at_target: int = 0  # it stood at the target node already
+    targets_kept: int = 0  # the target it follows again: nothing to change in SUMO
+    targets_moves: int = 0  # a new route in SUMO
     targets_reached: int = 0
-    targets_interrupted: int = 0  # matched while on its way
+    targets_interrupted: int = 0
+    targets_superseded: int = 0
     legs: int = 0
     legs_sumo_s: float = 0.0
     legs_city_s: float = 0.0
@@ -92,7 +99,11 @@ class Bridge:
         self.events: list[fleet_pb2.RequestEvent] = []
         self.unsettled: set[int] = set()  # window requests not yet picked up or cancelled
         self.start_s = 0.0
-        self.timing = {"sumo_s": 0.0, "bridge_s": 0.0, "publish_s": 0.0, "wait_s": 0.0, "apply_s": 0.0}
+        # Wall time by job, seconds: SUMO's steps (with TraCI), the bridge's
+        # own work per step (arrivals, requests, matching, routes), reading
+        # the driving vehicles at a tick, publishing, waiting for the
+        # nodes' targets, applying them.
+        self.timing = dict.fromkeys(("sumo_s", "bridge_s", "positions_s", "publish_s", "wait_s", "apply_s"), 0.0)
         self.steps = 0
         for vehicle, node in zip(self.vehicles, fleet):
             sumo.place(vehicle.id, node)
@@ -232,20 +243,25 @@ class Bridge:
             self.counts.targets_skipped += 1
             return
         self.counts.targets_applied += 1
+        if target.reason == v.reason and target.node == v.destination:
+            self.counts.targets_kept += 1
+            return
+        if v.reason in MOVES and v.destination:
+            self.counts.targets_superseded += 1
         p = self.sumo.position(v.id)
         if target.reason == REASON.TARGET_REASON_STAY:
             # Stop at the end of the edge it is on (amod's rule).
+            self.counts.targets_stays += 1
             v.status, v.reason = IDLE, 0
             if not self.sumo.parked[v.id]:
                 self.send(v, p.next_node, now)
             v.destination = 0
             return
-        if target.reason == v.reason and target.node == v.destination:
-            self.counts.targets_kept += 1
-            return
         if self.sumo.parked[v.id] and p.node == target.node:
+            self.counts.targets_at_target += 1
             v.status, v.reason, v.destination = IDLE, 0, 0
             return
+        self.counts.targets_moves += 1
         v.reason = target.reason
         v.status = IDLE if target.reason == REASON.TARGET_REASON_COVERAGE else RELOCATING
         self.send(v, target.node, now)
@@ -254,7 +270,7 @@ class Bridge:
             answer_timeout_s: float) -> dict:
         """Runs ``ticks`` ticks, then up to ``settle_ticks`` more until every
         request of the window is picked up or cancelled; returns the summary."""
-        answered = published = 0
+        answered = 0
         n = 0
         started = time.monotonic()
         while True:
@@ -265,22 +281,24 @@ class Bridge:
             last = n >= ticks + settle_ticks or (n >= ticks and not self.unsettled)
             if self.bus is not None:
                 answered += self.tick(n, seed, lockstep, last, regions, answer_timeout_s)
-                published += 1
             if last:
                 break
-        return self.summary(n, published, answered, time.monotonic() - started)
+        return self.summary(n, answered, time.monotonic() - started)
 
     def tick(self, seq: int, seed: int, lockstep: bool, last: bool, regions: list[int],
              timeout_s: float) -> bool:
         now = self.now_s()
         step = (seq - 1) // self.per_upper if seq > 1 and (seq - 1) % self.per_upper == 0 else 0
         began = time.perf_counter()
+        snapshots = self.snapshots(seq, self.bus.epoch)
+        positioned = time.perf_counter()
+        self.timing["positions_s"] += positioned - began
         tick = self.bus.tick(seq, now, step, seed=seed, lockstep=True, last=last)
         events = fleet_pb2.RequestEvents(tick_seq=seq, epoch=self.bus.epoch, events=self.events)
         self.events = []
-        self.bus.publish(tick, self.snapshots(seq, self.bus.epoch), events)
+        self.bus.publish(tick, snapshots, events)
         published = time.perf_counter()
-        self.timing["publish_s"] += published - began
+        self.timing["publish_s"] += published - positioned
         if not lockstep:
             return False
         batches = self.bus.targets(seq, regions, timeout_s)
@@ -292,7 +310,7 @@ class Bridge:
         self.timing["apply_s"] += time.perf_counter() - waited
         return len(batches) == len(regions)
 
-    def summary(self, ticks: int, published: int, answered: int, wall_s: float) -> dict:
+    def summary(self, ticks: int, answered: int, wall_s: float) -> dict:
         c = self.counts
         return {
             "ticks": ticks,
@@ -306,10 +324,8 @@ class Bridge:
             "late_pickups": c.late_pickups,
             "unsettled": len(self.unsettled),
             "delivered": c.delivered,
-            "targets": {"received": c.targets_received, "applied": c.targets_applied,
-                        "kept": c.targets_kept, "skipped": c.targets_skipped,
-                        "refused": c.targets_refused, "reached": c.targets_reached,
-                        "interrupted": c.targets_interrupted},
+            "targets": {name.removeprefix("targets_"): value
+                        for name, value in dataclasses.asdict(c).items() if name.startswith("targets_")},
             "sumo_over_city_time": c.legs_sumo_s / c.legs_city_s if c.legs_city_s else None,
             "legs": c.legs,
             "sumo": {"steps": self.steps, "teleports": self.sumo.teleports,
@@ -318,4 +334,8 @@ class Bridge:
             "wall_s": round(wall_s, 3),
             "time_s": {k: round(v, 3) for k, v in self.timing.items()},
             "ms_per_sumo_step": round(1000 * self.timing["sumo_s"] / self.steps, 4) if self.steps else None,
+            # The control's share of the wall time: waiting for the nodes'
+            # targets and applying them.
+            "control_share": round((self.timing["wait_s"] + self.timing["apply_s"]) / wall_s, 4),
+            "sim_s_per_wall_s": round(self.now_s() / wall_s, 2),
         }
