@@ -21,6 +21,9 @@ REPO = pathlib.Path(__file__).resolve().parents[3]
 BIN = os.environ.get("AMOD_BIN")
 DATA = os.environ.get("AMOD_DATA_DIR")
 HAVE_SUMO = all(importlib.util.find_spec(m) is not None for m in ("sumo", "traci", "sumolib"))
+HAVE_LIBSUMO = importlib.util.find_spec("libsumo") is not None
+# What a run's summary holds beyond its results: wall times and speeds.
+TIMINGS = ("wall_s", "time_s", "ms_per_sumo_step", "control_share", "sim_s_per_wall_s")
 MINUTES = 10
 
 
@@ -52,7 +55,7 @@ class SumoDrivesOurNodesControl(unittest.TestCase):
         self.assertEqual(done.returncode, 0, done.stderr[-3000:])
         return json.loads(done.stdout.strip().splitlines()[-1])
 
-    def run_both(self, scenario: pathlib.Path, *node_args: str) -> None:
+    def run_both(self, scenario: pathlib.Path, *node_args: str) -> tuple[pathlib.Path, dict]:
         city = self.export(scenario, *node_args)
         built = self.amod_sumo("net", "--city", str(city))
         nodes = sum(1 for _ in json.loads((city / "regions.json").read_text())["nodes"])
@@ -86,9 +89,23 @@ class SumoDrivesOurNodesControl(unittest.TestCase):
         self.assertEqual(lower["targets"]["refused"], 0)
         self.assertEqual(lower["rejected_by_nodes"], 0)
         self.assertEqual(lower["refused_here"], 0)
+        return city, lower
 
     def test_ten_minutes_on_the_builtin_city(self):
-        self.run_both(REPO / "scenarios" / "builtin.toml")
+        scenario = REPO / "scenarios" / "builtin.toml"
+        city, lower = self.run_both(scenario)
+        if not HAVE_LIBSUMO:
+            print("\n  SKIPPED the in-process run: libsumo is not installed (pip install libsumo==1.28.0)",
+                  file=sys.stderr)
+            return
+        # SUMO in-process is the same simulation: the same summary.
+        again = self.amod_sumo("run", "--city", str(city), "--policy", "lower", "--hours",
+                               f"{MINUTES / 60:.6f}", "--spawn", BIN, "--scenario", str(scenario),
+                               "--libsumo")
+        print(f"\n  the same with libsumo: wall {again['wall_s']} s against {lower['wall_s']} s",
+              file=sys.stderr)
+        strip = lambda summary: {k: v for k, v in summary.items() if k not in TIMINGS}
+        self.assertEqual(strip(again), strip(lower))
 
     @unittest.skipUnless(DATA, "SKIPPED: set AMOD_DATA_DIR for the paper's Shenzhen network")
     def test_ten_minutes_on_the_papers_network(self):

@@ -1,11 +1,14 @@
-"""``amod-sumo``: SUMO drives, amod's nodes control (docs/sumo.md).
+"""amod-sumo: SUMO drives, amod's nodes control (docs/sumo.md).
 
-    amod-sumo net --city DIR             # DIR/sumo/city.net.xml from the export
-    amod-sumo run --city DIR --policy lower --spawn target/release \\
-        --scenario scenarios/builtin.toml --hours 1
+examples:
+  amod-sim network --scenario scenarios/builtin.toml --export /tmp/city
+  amod-sumo net --city /tmp/city        # /tmp/city/sumo/city.net.xml
+  amod-sumo run --city /tmp/city --policy none --hours 1
+  amod-sumo run --city /tmp/city --policy lower --hours 1 \\
+      --spawn target/release --scenario scenarios/builtin.toml
 
-``run`` prints one JSON summary on stdout (diagnostics on stderr) and exits
-1 when a lockstep tick went unanswered.
+run prints one JSON summary on stdout (diagnostics on stderr) and exits 1
+when a lockstep tick went unanswered.
 """
 
 from __future__ import annotations
@@ -102,7 +105,7 @@ def run_command(args: argparse.Namespace) -> int:
             bus.wait_alive("coverage", len(regions), timeout_s=args.node_timeout)
             if args.policy == "upper+lower":
                 bus.wait_alive("deepc", 1, timeout_s=args.node_timeout)
-        sumo = SumoFleet(city, str(net), seed=replay.seed, log=args.sumo_log)
+        sumo = SumoFleet(city, str(net), seed=replay.seed, log=args.sumo_log, in_process=args.libsumo)
         try:
             bridge = Bridge(city, sumo, replay.requests, replay.fleet, bus,
                             window_s=args.hours * 3600)
@@ -124,7 +127,9 @@ def run_command(args: argparse.Namespace) -> int:
 
 
 def parser() -> argparse.ArgumentParser:
-    top = argparse.ArgumentParser(prog="amod-sumo", description=__doc__.splitlines()[0])
+    top = argparse.ArgumentParser(prog="amod-sumo", description=__doc__.split("\n\n", 1)[0],
+                                  epilog=__doc__.split("\n\n", 1)[1],
+                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     commands = top.add_subparsers(dest="command", required=True)
 
     net = commands.add_parser("net", help="write the SUMO network of an exported city",
@@ -163,6 +168,9 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--node-timeout", type=float, default=60.0,
                      help="longest wait for the nodes' liveliness, s (default: 60)")
     run.add_argument("--sumo-log", help="SUMO's own log file")
+    run.add_argument("--libsumo", action="store_true",
+                     help="run SUMO inside this process through libsumo (pip install libsumo==1.28.0): "
+                          "the same simulation without TraCI's socket round trips")
     run.set_defaults(func=run_command)
     return top
 

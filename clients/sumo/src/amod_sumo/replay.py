@@ -24,6 +24,9 @@ class Replay:
         """Reads the three files, checking them against the city's ``nodes``
         (``ValueError`` naming the file and line otherwise)."""
         directory = pathlib.Path(directory)
+        if not (directory / "run.json").exists():
+            raise ValueError(f"{directory}: no run.json; export the city with `amod-sim network "
+                             "--export DIR` (it writes run.json, requests.csv and fleet.csv too)")
         run = json.loads((directory / "run.json").read_text())
         requests = []
         with open(directory / "requests.csv", newline="") as file:

@@ -44,7 +44,11 @@ class SumoFleet:
     """A SUMO simulation on the city's network, holding our vehicles."""
 
     def __init__(self, city: City, net: str, *, seed: int, step_s: float = 1.0,
-                 log: str | None = None, label: str = "amod", extra: list[str] | None = None):
+                 log: str | None = None, label: str = "amod", in_process: bool = False):
+        """Starts SUMO on ``net``: a ``sumo`` process spoken to over TraCI's
+        socket, or with ``in_process`` SUMO inside this process through
+        ``libsumo`` (the same API, no socket round trips; ``pip install
+        libsumo==1.28.0``)."""
         self.city, self.step_s, self.label = city, step_s, label
         self.paths = FastestPaths(city)
         command = [binary("sumo"), "-n", str(net), "--step-length", str(step_s), "--seed", str(seed),
@@ -52,10 +56,21 @@ class SumoFleet:
                    "--collision.action", "warn", "--no-warnings", "true"]
         if log:
             command += ["--log", log]
-        # traci prints its connection retries on stdout, where our results go.
-        with contextlib.redirect_stdout(sys.stderr):
-            traci.start(command + (extra or []), label=label, stdout=subprocess.DEVNULL)
-        self.sumo = traci.getConnection(label)
+        if in_process:
+            try:
+                import libsumo
+            except ImportError as error:
+                raise RuntimeError("in-process SUMO needs libsumo: pip install libsumo==1.28.0") from error
+            libsumo.start(command)
+            self.sumo = libsumo
+            self.errors: tuple[type[Exception], ...] = (TraCIException, libsumo.TraCIException)
+        else:
+            # traci prints its connection retries on stdout, where our
+            # results go.
+            with contextlib.redirect_stdout(sys.stderr):
+                traci.start(command, label=label, stdout=subprocess.DEVNULL)
+            self.sumo = traci.getConnection(label)
+            self.errors = (TraCIException,)
         self.sumo.vehicletype.copy("DEFAULT_VEHTYPE", "amod")
         self.sumo.simulation.subscribe((tc.VAR_STOP_STARTING_VEHICLES_IDS, tc.VAR_ARRIVED_VEHICLES_IDS,
                                         tc.VAR_TELEPORT_STARTING_VEHICLES_IDS))
@@ -163,7 +178,7 @@ class SumoFleet:
             self.sumo.vehicle.resume(name)
             self.parked[vehicle] = False
         else:
-            with contextlib.suppress(TraCIException):
+            with contextlib.suppress(*self.errors):
                 self.sumo.vehicle.replaceStop(name, 0, "")
         self._watch(vehicle, follow)
         self._route_end[vehicle] = self._route_and_park(name, route)
@@ -190,7 +205,7 @@ class SumoFleet:
         try:
             self._park_at_end(name, route[-1])
             return route[-1]
-        except TraCIException:
+        except self.errors:
             pass
         end = route[-1][1]
         for after, _ in self.city.out_edges[end]:
@@ -199,7 +214,7 @@ class SumoFleet:
                 try:
                     self.sumo.vehicle.setRoute(name, [edge_id(*e) for e in looped])
                     self._park_at_end(name, looped[-1])
-                except TraCIException:
+                except self.errors:
                     continue
                 self.stop_fallbacks += 1
                 return looped[-1]
