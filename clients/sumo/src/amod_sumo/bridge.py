@@ -98,6 +98,7 @@ class Bridge:
         self.counts = Counts()
         self.events: list[fleet_pb2.RequestEvent] = []
         self.unsettled: set[int] = set()  # window requests not yet picked up or cancelled
+        self.retries: dict[int, int] = {}  # vehicle -> the node a refused command sent it to
         self.start_s = 0.0
         # Wall time by job, seconds: SUMO's steps (with TraCI), the bridge's
         # own work per step (arrivals, requests, matching, routes), reading
@@ -138,6 +139,12 @@ class Bridge:
         # arrives when that stop begins.
         for vehicle_id in arrived:
             self.arrive(self.vehicles[vehicle_id - 1], now)
+        for vehicle_id, node in list(self.retries.items()):
+            v = self.vehicles[vehicle_id - 1]
+            if v.destination == node:
+                self.send(v, node, now)
+            else:
+                del self.retries[vehicle_id]
         while self.next_request < len(self.requests) and self.requests[self.next_request].issue_s < now:
             request = self.requests[self.next_request]
             self.next_request += 1
@@ -173,12 +180,15 @@ class Bridge:
                 self.unsettled.discard(request.id)
 
     def send(self, v: Vehicle, node: int, now: float) -> None:
-        """Drives ``v`` to ``node``; one standing there arrives at once."""
+        """Drives ``v`` to ``node``; one standing there arrives at once. A
+        command SUMO refuses is counted and tried again every step."""
         v.destination = node
+        self.retries.pop(v.id, None)
         try:
             trip_s = self.sumo.drive_to(v.id, node, follow=v.available())
-        except Exception:  # a TraCI refusal: the vehicle stays as it is
+        except (*self.sumo.errors, RuntimeError, ValueError):
             self.counts.command_errors += 1
+            self.retries[v.id] = node
             return
         v.leg_start_s, v.leg_city_s = now, trip_s
         if self.sumo.parked[v.id] and self.sumo.position(v.id).node == node:
