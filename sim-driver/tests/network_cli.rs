@@ -349,9 +349,8 @@ fn exported_city_reimports_as_the_same_network() {
 
     // run.json, requests.csv, fleet.csv: the run of the scenario's first
     // seed, as `amod-sim run` issues and places it.
-    let run: sim_driver::replay::RunFile =
-        serde_json::from_value(read_json(&out.join("run.json")))
-            .unwrap_or_else(|e| panic!("run.json: {e}"));
+    let run: sim_driver::replay::RunFile = serde_json::from_value(read_json(&out.join("run.json")))
+        .unwrap_or_else(|e| panic!("run.json: {e}"));
     let requests = city.requests(1);
     assert_eq!((run.seed, run.vehicles), (1, 300));
     assert_eq!(run.requests, requests.len());
@@ -361,7 +360,12 @@ fn exported_city_reimports_as_the_same_network() {
     for (row, request) in rows.iter().zip(&requests) {
         let issue_s: f64 = row[1].parse().unwrap_or(f64::NAN);
         assert_eq!(row[0], request.id.to_string());
-        assert_eq!(issue_s.to_bits(), request.issue_s.to_bits(), "issue time of {}", row[0]);
+        assert_eq!(
+            issue_s.to_bits(),
+            request.issue_s.to_bits(),
+            "issue time of {}",
+            row[0]
+        );
         assert_eq!(row[2], osm(request.origin).to_string());
         assert_eq!(row[3], osm(request.destination).to_string());
     }
