@@ -20,7 +20,6 @@ import os
 import pathlib
 import subprocess
 import xml.etree.ElementTree as ET
-from xml.sax.saxutils import quoteattr
 
 from amod_client.city import City
 
@@ -38,7 +37,6 @@ NETCONVERT_OPTIONS = [
     "--no-turnarounds.fringe", "false",
     "--no-turnarounds.except-deadend", "false",
     "--tls.guess", "false",
-    "--offset.disable-normalization", "false",
 ]
 
 
@@ -81,8 +79,9 @@ def plain_xml(city: City) -> tuple[str, str]:
         for target, time_s in city.out_edges[source]:
             length = max(city.length[(source, target)], MIN_LENGTH_M)
             speed = length / time_s
+            # Ids are digits and '_': nothing to escape.
             edges.append(
-                f"    <edge id={quoteattr(edge_id(source, target))} from=\"{source}\" to=\"{target}\" "
+                f'    <edge id="{edge_id(source, target)}" from="{source}" to="{target}" '
                 f'numLanes="1" length="{length!r}" speed="{speed!r}"/>'
             )
     edges.append("</edges>\n")
