@@ -107,6 +107,24 @@ class SumoDrivesOurNodesControl(unittest.TestCase):
         strip = lambda summary: {k: v for k, v in summary.items() if k not in TIMINGS}
         self.assertEqual(strip(again), strip(lower))
 
+    def test_a_warm_up_runs_the_data_collection_policy_then_none_waits_for_nobody(self):
+        scenario = REPO / "scenarios" / "builtin.toml"
+        city = self.export(scenario, "--set", "time.warmup_s=1200")  # two upper steps
+        summary = self.amod_sumo("run", "--city", str(city), "--policy", "none", "--warmup", "--hours",
+                                 f"{MINUTES / 60:.6f}", "--spawn", BIN, "--scenario", str(scenario))
+        print(f"\n  SUMO bridge, none after a warm-up: {json.dumps(summary)}", file=sys.stderr)
+        # The warm-up's 40 ticks in lockstep with the stand-ins, then none.
+        self.assertEqual(summary["warmup_s"], 1200.0)
+        self.assertEqual((summary["ticks_waited"], summary["ticks_answered"]), (40, 40))
+        self.assertGreater(summary["ticks"], 40 + MINUTES * 2)
+        self.assertGreater(summary["targets"]["applied"], 0)
+        # The random plan of the upper step that ends inside the warm-up
+        # (tick 21); the stand-in planner is silent after it.
+        self.assertEqual(summary["plans"], {"SOLVED": 1})
+        self.assertEqual(summary["issued"], requests_before(city, 1200 + MINUTES * 60)
+                         - requests_before(city, 1200))
+        self.assertEqual(summary["unsettled"], 0)
+
     @unittest.skipUnless(DATA, "SKIPPED: set AMOD_DATA_DIR for the paper's Shenzhen network")
     def test_ten_minutes_on_the_papers_network(self):
         self.run_both(REPO / "scenarios" / "shenzhen-paper.toml", "--data-dir", DATA)

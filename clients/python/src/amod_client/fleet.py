@@ -106,12 +106,17 @@ class FleetBus:
         )
 
     def publish(self, tick: clock_pb2.Tick, snapshots: list[fleet_pb2.RegionVehicles],
-                events: fleet_pb2.RequestEvents, clock: bool = True) -> None:
-        """Publishes a tick's snapshots (one per region) and events, then the
-        tick itself (without a clock: ``clock=False``)."""
+                events: fleet_pb2.RequestEvents, clock: bool = True,
+                forecast: control_pb2.DemandForecast | None = None) -> None:
+        """Publishes a tick's snapshots (one per region) and events, then a
+        demand forecast if given (a fleet that knows its future requests, at
+        a tick that ends an upper step), then the tick itself (without a
+        clock: ``clock=False``)."""
         for snapshot in snapshots:
             tagged_put(self.session, self.keys.region_vehicles(snapshot.region), snapshot)
         tagged_put(self.session, self.keys.requests(), events)
+        if forecast is not None:
+            tagged_put(self.session, self.keys.forecast(), forecast)
         if clock:
             tagged_put(self.session, self.keys.clock(), tick)
 

@@ -13,12 +13,14 @@ waits for nothing, so that the two runs differ only by the control.
 from __future__ import annotations
 
 import dataclasses
+import sys
 import time
 
-from amod.v1 import common_pb2, fleet_pb2
+from amod.v1 import common_pb2, control_pb2, fleet_pb2
 from amod_client.city import City
 from amod_client.fleet import FleetBus
 from amod_sumo.matching import Available, Pool, Reach, Request
+from amod_sumo.replay import oracle_counts
 from amod_sumo.sumo_fleet import SumoFleet
 
 IDLE = common_pb2.VEHICLE_STATUS_IDLE
@@ -86,11 +88,14 @@ class Bridge:
     """One run of SUMO as the fleet of deployment ``bus`` (``None``: no bus)."""
 
     def __init__(self, city: City, sumo: SumoFleet, requests: list[Request], fleet: list[int],
-                 bus: FleetBus | None, *, window_s: float):
+                 bus: FleetBus | None, *, window: tuple[float, float], warmup_ticks: int = 0):
         self.city, self.sumo, self.bus = city, sumo, bus
         self.requests, self.next_request = requests, 0
+        self.issue_times = [r.issue_s for r in requests]
         timing = city.timing
-        self.tick_s, self.window_s = timing["t_l_s"], window_s
+        self.tick_s, self.window = timing["t_l_s"], window
+        self.upper_s, self.horizon = timing["t_u_s"], timing["n"]
+        self.warmup_ticks = warmup_ticks
         self.per_upper = round(timing["t_u_s"] / self.tick_s)
         self.max_wait_s = timing["t_w_s"]
         self.pool = Pool(Reach(city, timing["t_w_s"]), timing["t_m_s"], timing["t_w_s"], sumo.step_s)
@@ -110,6 +115,10 @@ class Bridge:
             sumo.place(vehicle.id, node)
 
     # -- time -------------------------------------------------------------
+
+    def in_window(self, request: Request) -> bool:
+        """Whether ``request`` counts in the metrics (issued in the window)."""
+        return self.window[0] <= request.issue_s < self.window[1]
 
     def now_s(self) -> float:
         """The run's time: SUMO's, from the moment every vehicle stood."""
@@ -150,7 +159,7 @@ class Bridge:
             self.next_request += 1
             self.pool.add(request)
             self.event(EVENT.REQUEST_EVENT_KIND_ISSUED, request)
-            if request.issue_s < self.window_s:
+            if self.in_window(request):
                 self.counts.issued += 1
                 self.unsettled.add(request.id)
         if self.pool.waiting:
@@ -170,12 +179,12 @@ class Bridge:
                 self.counts.targets_interrupted += 1
             v.status, v.reason, v.request = TO_PICKUP, 0, request
             self.event(EVENT.REQUEST_EVENT_KIND_MATCHED, request, v.id)
-            if request.issue_s < self.window_s:
+            if self.in_window(request):
                 self.counts.answered += 1
             self.send(v, request.origin, now)
         for request in outcome.cancelled:
             self.event(EVENT.REQUEST_EVENT_KIND_CANCELLED, request)
-            if request.issue_s < self.window_s:
+            if self.in_window(request):
                 self.counts.cancelled += 1
                 self.unsettled.discard(request.id)
 
@@ -208,7 +217,7 @@ class Bridge:
         if v.status == TO_PICKUP and v.request is not None:
             request = v.request
             self.event(EVENT.REQUEST_EVENT_KIND_PICKED_UP, request, v.id)
-            if request.issue_s < self.window_s:
+            if self.in_window(request):
                 self.counts.picked_up += 1
                 self.counts.wait_s += now - request.issue_s
                 self.counts.late_pickups += now - request.issue_s > self.max_wait_s + 1e-9
@@ -241,6 +250,17 @@ class Bridge:
                 status=v.status, newly_empty=v.newly_empty, target_node=v.destination))
             v.newly_empty = False
         return out
+
+    def forecast(self, first: int) -> control_pb2.DemandForecast:
+        """The oracle forecast for upper steps ``first..first + N`` from the
+        replayed stream, as amod's fleet publishes it at every tick that
+        ends an upper step."""
+        r = self.city.region_count
+        origins, destinations = oracle_counts(self.requests, self.issue_times, self.city.region_of, r,
+                                              first, self.horizon, self.upper_s)
+        return control_pb2.DemandForecast(step=first, regions=r, horizon=self.horizon,
+                                          requests_from=origins, requests_to=destinations,
+                                          epoch=self.bus.epoch)
 
     def apply(self, target, now: float) -> None:
         """One target of a region's batch."""
@@ -276,11 +296,11 @@ class Bridge:
         v.status = IDLE if target.reason == REASON.TARGET_REASON_COVERAGE else RELOCATING
         self.send(v, target.node, now)
 
-    def run(self, ticks: int, *, settle_ticks: int, lockstep: bool, seed: int, regions: list[int],
+    def run(self, ticks: int, *, settle_ticks: int, control: bool, seed: int, regions: list[int],
             answer_timeout_s: float) -> dict:
         """Runs ``ticks`` ticks, then up to ``settle_ticks`` more until every
         request of the window is picked up or cancelled; returns the summary."""
-        answered = 0
+        answered = waited = 0
         n = 0
         started = time.monotonic()
         while True:
@@ -289,11 +309,19 @@ class Bridge:
                 for _ in range(round(self.tick_s / self.sumo.step_s)):
                     self.step()
             last = n >= ticks + settle_ticks or (n >= ticks and not self.unsettled)
+            if n % 120 == 0:  # every simulated hour, on stderr
+                print(f"amod-sumo: tick {n} ({self.now_s() / 3600:.1f} h): {self.counts.answered} of "
+                      f"{self.counts.issued} window requests answered, {time.monotonic() - started:.0f} s",
+                      file=sys.stderr, flush=True)
             if self.bus is not None:
+                # In lockstep with the nodes: always under control, and
+                # during a warm-up (the data-collection policy) in any case.
+                lockstep = control or n <= self.warmup_ticks
+                waited += lockstep
                 answered += self.tick(n, seed, lockstep, last, regions, answer_timeout_s)
             if last:
                 break
-        return self.summary(n, answered, time.monotonic() - started)
+        return self.summary(n, waited, answered, time.monotonic() - started)
 
     def tick(self, seq: int, seed: int, lockstep: bool, last: bool, regions: list[int],
              timeout_s: float) -> bool:
@@ -303,10 +331,12 @@ class Bridge:
         snapshots = self.snapshots(seq, self.bus.epoch)
         positioned = time.perf_counter()
         self.timing["positions_s"] += positioned - began
-        tick = self.bus.tick(seq, now, step, seed=seed, lockstep=True, last=last)
+        tick = self.bus.tick(seq, now, step, seed=seed, lockstep=True, last=last,
+                             warmup=seq <= self.warmup_ticks)
         events = fleet_pb2.RequestEvents(tick_seq=seq, epoch=self.bus.epoch, events=self.events)
         self.events = []
-        self.bus.publish(tick, snapshots, events)
+        forecast = self.forecast(step + 1) if step else None
+        self.bus.publish(tick, snapshots, events, forecast=forecast)
         published = time.perf_counter()
         self.timing["publish_s"] += published - positioned
         if not lockstep:
@@ -320,10 +350,11 @@ class Bridge:
         self.timing["apply_s"] += time.perf_counter() - waited
         return len(batches) == len(regions)
 
-    def summary(self, ticks: int, answered: int, wall_s: float) -> dict:
+    def summary(self, ticks: int, waited: int, answered: int, wall_s: float) -> dict:
         c = self.counts
         return {
             "ticks": ticks,
+            "ticks_waited": waited,
             "ticks_answered": answered,
             "issued": c.issued,
             "answered": c.answered,

@@ -43,25 +43,32 @@ def net_command(args: argparse.Namespace) -> int:
 
 
 @contextlib.contextmanager
-def spawned_nodes(args: argparse.Namespace, endpoint: str, regions: int):
+def spawned_nodes(args: argparse.Namespace, endpoint: str, regions: int, warmup: bool):
     """The policy's nodes from ``--spawn BIN``, connected to ``endpoint``;
-    killed on the way out."""
+    stopped on the way out."""
     procs: list[subprocess.Popen] = []
     env = dict(os.environ, RUST_LOG=os.environ.get("RUST_LOG", "warn"))
     try:
-        if args.spawn and args.policy != "none":
+        if args.spawn:
             common = ["--scenario", args.scenario, "--fleet", args.fleet, "--connect", endpoint]
             if args.data_dir:
                 common += ["--data-dir", args.data_dir]
-            expect_plan = ["--expect-plan"] if args.policy == "upper+lower" else []
-            for region in range(regions):
-                procs.append(subprocess.Popen(
-                    [str(pathlib.Path(args.spawn) / "amod-coverage"), *common, "--region", str(region),
-                     *expect_plan], env=env, stdout=subprocess.DEVNULL))
-            if args.policy == "upper+lower":
-                procs.append(subprocess.Popen(
-                    [str(pathlib.Path(args.spawn) / "amod-deepc"), *common, *args.deepc_arg],
-                    env=env, stdout=subprocess.DEVNULL))
+            bin_dir = pathlib.Path(args.spawn)
+            # As amod-sim composes a policy: its own nodes, and for a warm-up
+            # stand-ins of the data-collection policy for the roles it lacks
+            # (they fall silent when the warm-up ends).
+            region_flags = {"none": ["--expect-plan", "--warmup-only"] if warmup else None,
+                            "lower": [], "upper+lower": ["--expect-plan"]}[args.policy]
+            if region_flags is not None:
+                for region in range(regions):
+                    procs.append(subprocess.Popen(
+                        [str(bin_dir / "amod-coverage"), *common, "--region", str(region), *region_flags],
+                        env=env, stdout=subprocess.DEVNULL))
+            planner = (["--data", args.deepc_data] if args.policy == "upper+lower"
+                       else ["--warmup-only"] if warmup else None)
+            if planner is not None:
+                procs.append(subprocess.Popen([str(bin_dir / "amod-deepc"), *common, *planner],
+                                              env=env, stdout=subprocess.DEVNULL))
         yield procs
     finally:
         for p in procs:
@@ -87,6 +94,10 @@ def run_command(args: argparse.Namespace) -> int:
         print("amod-sumo run: --spawn needs --scenario (the scenario the city was exported from)",
               file=sys.stderr)
         return 2
+    if args.spawn and args.policy == "upper+lower" and not args.deepc_data:
+        print("amod-sumo run: --spawn with upper+lower needs --deepc-data (from amod-sim collect)",
+              file=sys.stderr)
+        return 2
     city = City(args.city)
     replay = Replay.read(args.city, set(city.nodes))
     net = pathlib.Path(args.net) if args.net else pathlib.Path(args.city) / "sumo" / "city.net.xml"
@@ -94,36 +105,40 @@ def run_command(args: argparse.Namespace) -> int:
         print(f"amod-sumo: building {net} (amod-sumo net)", file=sys.stderr)
         build(args.city, net.parent)
     tick_s = city.timing["t_l_s"]
-    ticks = round(args.hours * 3600 / tick_s)
+    # DeePC needs T_ini upper steps of history: upper+lower always runs the
+    # scenario's warm-up first (the data-collection policy), as amod-sim does.
+    warmup = args.warmup or args.policy == "upper+lower"
+    warmup_s = city.timing["warmup"]["s"] if warmup else 0.0
+    warmup_ticks = city.timing["warmup"]["ticks"] if warmup else 0
+    ticks = round((warmup_s + args.hours * 3600) / tick_s)
     settle = round(args.settle_minutes * 60 / tick_s)
     regions = list(range(city.region_count))
     endpoint = args.connect or args.listen or free_endpoint()
     config = session_config(listen=None if args.connect else endpoint, connect=args.connect)
-    with zenoh.open(config) as session, spawned_nodes(args, endpoint, len(regions)):
+    with zenoh.open(config) as session, spawned_nodes(args, endpoint, len(regions), warmup):
         bus = FleetBus(session, args.fleet)
-        if args.policy != "none":
+        if args.policy != "none" or warmup:
             bus.wait_alive("coverage", len(regions), timeout_s=args.node_timeout)
-            if args.policy == "upper+lower":
-                bus.wait_alive("deepc", 1, timeout_s=args.node_timeout)
+        if args.policy == "upper+lower" or (warmup and args.spawn):
+            bus.wait_alive("deepc", 1, timeout_s=args.node_timeout)
         sumo = SumoFleet(city, str(net), seed=replay.seed, log=args.sumo_log, in_process=args.libsumo)
         try:
             bridge = Bridge(city, sumo, replay.requests, replay.fleet, bus,
-                            window_s=args.hours * 3600)
+                            window=(warmup_s, warmup_s + args.hours * 3600), warmup_ticks=warmup_ticks)
             bridge.settle_fleet()
-            summary = bridge.run(ticks, settle_ticks=settle, lockstep=args.policy != "none",
+            summary = bridge.run(ticks, settle_ticks=settle, control=args.policy != "none",
                                  seed=replay.seed, regions=regions, answer_timeout_s=args.answer_timeout)
         finally:
             sumo.close()
         time.sleep(1.0)  # the nodes' last rejection counts
         bus.targets(0, [], None)
         summary = {"policy": args.policy, "city": city.timing.get("scenario"), "seed": replay.seed,
-                   "hours": args.hours, "vehicles": len(replay.fleet), **summary,
+                   "hours": args.hours, "warmup_s": warmup_s, "vehicles": len(replay.fleet), **summary,
                    "rejected_by_nodes": sum(bus.remote_rejections.values()),
                    "refused_here": len(bus.refused), "plans": bus.plan_statuses}
         bus.close()
     print(json.dumps(summary))
-    lockstep = args.policy != "none"
-    return 1 if lockstep and summary["ticks_answered"] != summary["ticks"] else 0
+    return 1 if summary["ticks_answered"] != summary["ticks_waited"] else 0
 
 
 def parser() -> argparse.ArgumentParser:
@@ -150,7 +165,11 @@ def parser() -> argparse.ArgumentParser:
                      help="none: no control, publish only; lower: wait for every region node's targets "
                           "each tick; upper+lower: also wait for amod-deepc (default: lower)")
     run.add_argument("--hours", type=float, default=1.0,
-                     help="simulated hours of the window, from time 0 (default: 1)")
+                     help="simulated hours of the window, where the metrics count (default: 1)")
+    run.add_argument("--warmup", action="store_true",
+                     help="run the scenario's warm-up (timing.json) before the window, its ticks "
+                          "marked Tick.warmup (amod-deepc plans random ratios then, the data-collection "
+                          "policy); always with upper+lower (DeePC needs T_ini upper steps of history)")
     run.add_argument("--settle-minutes", type=float, default=20.0,
                      help="longest run past the window until its requests are settled (default: 20)")
     run.add_argument("--fleet", default="sumo", help="deployment name: keys under amod/<FLEET>/ (default: sumo)")
@@ -161,8 +180,8 @@ def parser() -> argparse.ArgumentParser:
                           "amod-deepc for upper+lower), connected to the bridge")
     run.add_argument("--scenario", help="with --spawn: the scenario the city was exported from")
     run.add_argument("--data-dir", help="with --spawn: the nodes' data directory (paper networks)")
-    run.add_argument("--deepc-arg", action="append", default=[], metavar="ARG",
-                     help="with --spawn and upper+lower: an argument for amod-deepc (e.g. --data=FILE)")
+    run.add_argument("--deepc-data", metavar="FILE",
+                     help="with --spawn and upper+lower: DeePC's data (amod-sim collect --out FILE)")
     run.add_argument("--answer-timeout", type=float, default=30.0,
                      help="lockstep: longest wait for a tick's targets, s (default: 30)")
     run.add_argument("--node-timeout", type=float, default=60.0,

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import bisect
 import csv
 import dataclasses
 import json
@@ -47,3 +48,21 @@ class Replay:
         if len(requests) != run["requests"] or len(fleet) != run["vehicles"]:
             raise ValueError(f"{directory}: requests.csv or fleet.csv does not match run.json")
         return cls(seed=int(run["seed"]), requests=requests, fleet=fleet)
+
+
+def oracle_counts(requests: list[Request], issue_times: list[float], region_of: dict[int, int],
+                  regions: int, first: int, horizon: int, upper_s: float) -> tuple[list[float], list[float]]:
+    """The true request counts of upper steps ``first..first + horizon`` by
+    origin and by destination region, ``horizon x regions`` row-major (step
+    k covers ``[(k - 1) upper_s, k upper_s)``): the oracle forecast amod's
+    fleet publishes (``DemandForecast.requests_from`` and ``requests_to``).
+    ``issue_times`` are the requests' issue times, sorted."""
+    start = (first - 1) * upper_s
+    origins, destinations = [0.0] * (horizon * regions), [0.0] * (horizon * regions)
+    for request in requests[bisect.bisect_left(issue_times, start):]:
+        k = int((request.issue_s - start) // upper_s)
+        if k >= horizon:
+            break
+        origins[k * regions + region_of[request.origin]] += 1
+        destinations[k * regions + region_of[request.destination]] += 1
+    return origins, destinations
