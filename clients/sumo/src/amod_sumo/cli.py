@@ -26,6 +26,22 @@ import time
 POLICIES = ("none", "lower", "upper+lower")
 
 
+def positive(text: str) -> float:
+    """An argparse type: a number above 0."""
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be above 0, not {text}")
+    return value
+
+
+def not_negative(text: str) -> float:
+    """An argparse type: a number of 0 or more."""
+    value = float(text)
+    if not value >= 0:
+        raise argparse.ArgumentTypeError(f"must be 0 or more, not {text}")
+    return value
+
+
 def free_endpoint() -> str:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -164,13 +180,13 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--policy", choices=POLICIES, default="lower",
                      help="none: no control, publish only; lower: wait for every region node's targets "
                           "each tick; upper+lower: also wait for amod-deepc (default: lower)")
-    run.add_argument("--hours", type=float, default=1.0,
+    run.add_argument("--hours", type=positive, default=1.0,
                      help="simulated hours of the window, where the metrics count (default: 1)")
     run.add_argument("--warmup", action="store_true",
                      help="run the scenario's warm-up (timing.json) before the window, its ticks "
                           "marked Tick.warmup (amod-deepc plans random ratios then, the data-collection "
                           "policy); always with upper+lower (DeePC needs T_ini upper steps of history)")
-    run.add_argument("--settle-minutes", type=float, default=20.0,
+    run.add_argument("--settle-minutes", type=not_negative, default=20.0,
                      help="longest run past the window until its requests are settled (default: 20)")
     run.add_argument("--fleet", default="sumo", help="deployment name: keys under amod/<FLEET>/ (default: sumo)")
     run.add_argument("--listen", help="Zenoh endpoint the nodes connect to (default: a free loopback port)")
@@ -182,9 +198,9 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--data-dir", help="with --spawn: the nodes' data directory (paper networks)")
     run.add_argument("--deepc-data", metavar="FILE",
                      help="with --spawn and upper+lower: DeePC's data (amod-sim collect --out FILE)")
-    run.add_argument("--answer-timeout", type=float, default=30.0,
+    run.add_argument("--answer-timeout", type=positive, default=30.0,
                      help="lockstep: longest wait for a tick's targets, s (default: 30)")
-    run.add_argument("--node-timeout", type=float, default=60.0,
+    run.add_argument("--node-timeout", type=positive, default=60.0,
                      help="longest wait for the nodes' liveliness, s (default: 60)")
     run.add_argument("--sumo-log", help="SUMO's own log file")
     run.add_argument("--libsumo", action="store_true",

@@ -32,8 +32,12 @@ class Replay:
         requests = []
         with open(directory / "requests.csv", newline="") as file:
             for line, row in enumerate(csv.DictReader(file), start=2):
-                request = Request(int(row["id"]), float(row["issue_s"]), int(row["origin"]),
-                                  int(row["destination"]))
+                try:
+                    request = Request(int(row["id"]), float(row["issue_s"]), int(row["origin"]),
+                                      int(row["destination"]))
+                except (KeyError, TypeError, ValueError) as error:
+                    raise ValueError(f"requests.csv line {line}: not id,issue_s,origin,destination "
+                                     f"({error!r})") from error
                 if request.origin not in nodes or request.destination not in nodes:
                     raise ValueError(f"requests.csv line {line}: a node the city does not have")
                 if requests and request.issue_s < requests[-1].issue_s:
@@ -42,9 +46,13 @@ class Replay:
         fleet = []
         with open(directory / "fleet.csv", newline="") as file:
             for line, row in enumerate(csv.DictReader(file), start=2):
-                if int(row["vehicle"]) != len(fleet) + 1 or int(row["node"]) not in nodes:
+                try:
+                    vehicle, node = int(row["vehicle"]), int(row["node"])
+                except (KeyError, TypeError, ValueError) as error:
+                    raise ValueError(f"fleet.csv line {line}: not vehicle,node ({error!r})") from error
+                if vehicle != len(fleet) + 1 or node not in nodes:
                     raise ValueError(f"fleet.csv line {line}: vehicle ids must run from 1, on city nodes")
-                fleet.append(int(row["node"]))
+                fleet.append(node)
         if len(requests) != run["requests"] or len(fleet) != run["vehicles"]:
             raise ValueError(f"{directory}: requests.csv or fleet.csv does not match run.json")
         return cls(seed=int(run["seed"]), requests=requests, fleet=fleet)
