@@ -139,13 +139,11 @@ class Bridge:
 
     def step(self) -> None:
         started = time.perf_counter()
-        arrived, _lost = self.sumo.step()
+        arrived = self.sumo.step()
         stepped = time.perf_counter()
         self.timing["sumo_s"] += stepped - started
         self.steps += 1
         now = self.now_s()
-        # A vehicle SUMO lost is parked again where its route ended; it
-        # arrives when that stop begins.
         for vehicle_id in arrived:
             self.arrive(self.vehicles[vehicle_id - 1], now)
         for vehicle_id, node in list(self.retries.items()):

@@ -111,10 +111,10 @@ class SumoFleet:
         self._route_end[vehicle] = edge
         self.parked[vehicle] = False
 
-    def step(self) -> tuple[list[int], list[int]]:
-        """One SUMO step: the vehicles whose parking stop began (they
-        arrived), and those SUMO removed (it lost them: they are put back
-        parked where their route ended, and counted)."""
+    def step(self) -> list[int]:
+        """One SUMO step; returns the vehicles whose parking stop began (they
+        arrived). A vehicle SUMO removed (lost) is put back parked where its
+        route ended, and counted: it arrives when that stop begins."""
         self.sumo.simulationStep()
         events = self.sumo.simulation.getSubscriptionResults()
         self.teleports += len(events.get(tc.VAR_TELEPORT_STARTING_VEHICLES_IDS, ()))
@@ -136,7 +136,7 @@ class SumoFleet:
             self._watched.discard(vehicle)  # SUMO ended its subscription
             self.reinserted += 1
             self.place(vehicle, self._route_end[vehicle][1])
-        return arrived, lost
+        return arrived
 
     def refresh(self, vehicles) -> None:
         """Reads the position of every driving vehicle of ``vehicles`` that
