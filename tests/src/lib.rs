@@ -42,7 +42,8 @@ pub fn workspace_file(relative: &str) -> PathBuf {
 }
 
 /// The workspace binary `name`, next to the running test's own directory
-/// (`cargo test --workspace` builds every binary of the workspace).
+/// (`cargo test --workspace` builds every binary of the workspace: each
+/// package with one has an integration test, `tests/tests/tidy.rs`).
 pub fn binary(name: &str) -> PathBuf {
     let exe = std::env::current_exe().unwrap_or_else(|e| panic!("{e}"));
     // target/<profile>/deps/<this test> → target/<profile>/<name>

@@ -538,36 +538,51 @@ impl Shutdown {
 }
 
 /// Fires `trigger` on SIGINT or SIGTERM (Ctrl-C elsewhere than Unix).
+///
+/// The handlers are registered before it returns, so that a signal arriving
+/// any time after the call stops the process cleanly: registered in the
+/// spawned task instead, a SIGTERM in the moment before that task first ran
+/// took the default action and killed the process (a router or a node
+/// signalled as soon as it listens: `services/router/tests/router.rs`).
+/// Call it before the session opens. Must be called within a tokio runtime.
 pub fn trigger_on_signals(trigger: ShutdownTrigger) {
+    let signal = signal_listener();
     tokio::spawn(async move {
-        wait_for_signal().await;
+        signal.await;
         tracing::info!("signal received: shutting down");
         trigger.trigger();
     });
 }
 
+/// A future that ends at the first SIGINT or SIGTERM, its handlers already
+/// registered when this returns.
 #[cfg(unix)]
-async fn wait_for_signal() {
+fn signal_listener() -> impl Future<Output = ()> + Send + 'static {
     use tokio::signal::unix::{SignalKind, signal};
-    match (
+    let handlers = (
         signal(SignalKind::interrupt()),
         signal(SignalKind::terminate()),
-    ) {
-        (Ok(mut int), Ok(mut term)) => {
-            tokio::select! {
-                _ = int.recv() => {}
-                _ = term.recv() => {}
+    );
+    async move {
+        match handlers {
+            (Ok(mut int), Ok(mut term)) => {
+                tokio::select! {
+                    _ = int.recv() => {}
+                    _ = term.recv() => {}
+                }
             }
-        }
-        _ => {
-            let _ = tokio::signal::ctrl_c().await;
+            _ => {
+                let _ = tokio::signal::ctrl_c().await;
+            }
         }
     }
 }
 
 #[cfg(not(unix))]
-async fn wait_for_signal() {
-    let _ = tokio::signal::ctrl_c().await;
+fn signal_listener() -> impl Future<Output = ()> + Send + 'static {
+    async {
+        let _ = tokio::signal::ctrl_c().await;
+    }
 }
 
 #[cfg(test)]

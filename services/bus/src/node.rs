@@ -86,9 +86,10 @@ where
                 wall_clock,
             };
             let config = configure(&setup)?;
-            let session = args.zenoh.open().await?;
+            // Signals handled from before the node is reachable.
             let (trigger, shutdown) = Shutdown::new();
             crate::trigger_on_signals(trigger);
+            let session = args.zenoh.open().await?;
             let context = NodeContext {
                 city: setup.city,
                 session: session.clone(),

@@ -59,9 +59,10 @@ fn main() -> ExitCode {
             if mode.trim_matches('"') != "router" {
                 anyhow::bail!("{}: mode is {mode}, not \"router\"", args.config.display());
             }
-            let session = amod_bus::open(config).await?;
+            // Signals handled from before the router listens.
             let (trigger, mut shutdown) = amod_bus::Shutdown::new();
             amod_bus::trigger_on_signals(trigger);
+            let session = amod_bus::open(config).await?;
             tracing::info!(zid = %session.zid(), config = %args.config.display(), "router up");
             shutdown.wait().await;
             let _ = session.close().await;
