@@ -20,15 +20,23 @@ pub fn data_dir(test: &str) -> Option<PathBuf> {
             })
         }
         _ => {
-            // Written to the process's stderr directly: the test harness only
-            // captures the print macros, so this line is always shown.
-            let _ = writeln!(
-                std::io::stderr().lock(),
-                "SKIPPED {test}: needs the real data; set AMOD_DATA_DIR (e.g. AMOD_DATA_DIR=../shared/data)"
+            skipped(
+                test,
+                "needs the real data; set AMOD_DATA_DIR (e.g. AMOD_DATA_DIR=../shared/data)",
             );
             None
         }
     }
+}
+
+/// Tells the person running the tests that `what` (a test, or a part of
+/// one) was not run, and why: a `SKIPPED {what}: {why}` line.
+///
+/// Written to the process's stderr directly: the test harness captures only
+/// the print macros (and shows them only for a failing test), so an
+/// `eprintln!` here would hide the line of a test that passes.
+pub fn skipped(what: &str, why: &str) {
+    let _ = writeln!(std::io::stderr().lock(), "SKIPPED {what}: {why}");
 }
 
 /// The workspace root.

@@ -102,8 +102,10 @@ fn kill(child: &Child, signal: &str) {
 fn the_dashboard_shows_a_live_run_in_a_real_browser() {
     let browser_parts = browser::find();
     if let Err(why) = &browser_parts {
-        eprintln!(
-            "SKIPPED the browser part of the_dashboard_shows_a_live_run_in_a_real_browser: {why}"
+        // Shown even though the test passes (an eprintln! would be captured).
+        amod_tests::skipped(
+            "the browser part of the_dashboard_shows_a_live_run_in_a_real_browser",
+            why,
         );
     }
     let scratch =

@@ -246,13 +246,10 @@ async fn the_compose_services_run_as_processes_give_the_embedded_metrics() {
             accepted,
             "docker compose config refuses deploy/compose.yaml"
         ),
-        None => {
-            use std::io::Write;
-            let _ = writeln!(
-                std::io::stderr().lock(),
-                "SKIPPED part of the_compose_services_run_as_processes_give_the_embedded_metrics: no Compose here, so `docker compose config` was not run"
-            );
-        }
+        None => amod_tests::skipped(
+            "part of the_compose_services_run_as_processes_give_the_embedded_metrics",
+            "no Compose here, so `docker compose config` was not run",
+        ),
     }
     let scratch = std::env::temp_dir().join(format!("amod-deploy-{}", std::process::id()));
     if let Err(e) = std::fs::create_dir_all(&scratch) {
