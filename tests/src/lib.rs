@@ -2,6 +2,7 @@
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
 
 /// The real-data directory from `AMOD_DATA_DIR`, or `None` after telling the
 /// person running the tests, on the terminal itself (not the captured output),
@@ -67,4 +68,20 @@ pub fn binary(name: &str) -> PathBuf {
         );
     }
     path
+}
+
+/// Makes the deployment's credentials in `dir` (which must not exist) for
+/// `regions` region nodes, as `deploy/README.md` does: `deploy/credentials.sh`,
+/// giving `dir/<user>.password` and the router's `dir/dictionary.txt`.
+pub fn make_credentials(dir: &Path, regions: usize) {
+    let made = Command::new(workspace_file("deploy/credentials.sh"))
+        .arg(dir)
+        .arg(regions.to_string())
+        .stderr(Stdio::null())
+        .status();
+    assert!(
+        made.is_ok_and(|s| s.success()),
+        "deploy/credentials.sh {} {regions} failed",
+        dir.display()
+    );
 }

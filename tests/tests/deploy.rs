@@ -284,15 +284,7 @@ async fn the_compose_services_run_as_processes_give_the_embedded_metrics() {
 
     // Credentials, as deploy/README.md makes them, in the folder that
     // AMOD_SECRETS names.
-    let made = Command::new(workspace_file("deploy/credentials.sh"))
-        .arg(&secrets)
-        .arg(scenario.regions.count.to_string())
-        .stderr(Stdio::null())
-        .status();
-    assert!(
-        made.is_ok_and(|s| s.success()),
-        "deploy/credentials.sh failed"
-    );
+    amod_tests::make_credentials(&secrets, scenario.regions.count);
 
     // The router: its service's command, listening on a free loopback port
     // instead of 7447 (--listen replaces the file's endpoints).

@@ -35,14 +35,7 @@ impl Deployment {
         let secrets =
             std::env::temp_dir().join(format!("amod-{tag}-secrets-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&secrets);
-        let made = Command::new(amod_tests::workspace_file("deploy/credentials.sh"))
-            .arg(&secrets)
-            .stderr(Stdio::null())
-            .status();
-        assert!(
-            made.is_ok_and(|s| s.success()),
-            "deploy/credentials.sh failed"
-        );
+        amod_tests::make_credentials(&secrets, 5);
         let port = amod_bus::free_local_port().unwrap_or_else(|e| panic!("{e}"));
         let endpoint = format!("tcp/127.0.0.1:{port}");
         let mut deployment = Self {

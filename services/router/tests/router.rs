@@ -15,22 +15,17 @@
 //! This package's own test also makes `cargo test --workspace` build the
 //! `amod-router` binary, which `tests/tests/secured.rs` and `deploy.rs` run.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use amod_bus::{Rejections, Session, Subscription, ZenohArgs};
 use amod_proto::Keys;
 use amod_proto::v1::Tick;
+use amod_tests::workspace_file;
 
 /// The router binary cargo built for this test.
 const ROUTER: &str = env!("CARGO_BIN_EXE_amod-router");
-
-fn workspace_file(relative: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../..")
-        .join(relative)
-}
 
 /// A router on a loopback port with fresh credentials; killed and its
 /// credentials removed on drop.
@@ -47,14 +42,7 @@ impl Router {
         let secrets =
             std::env::temp_dir().join(format!("amod-router-test-{tag}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&secrets);
-        let made = Command::new(workspace_file("deploy/credentials.sh"))
-            .arg(&secrets)
-            .stderr(Stdio::null())
-            .status();
-        assert!(
-            made.is_ok_and(|s| s.success()),
-            "deploy/credentials.sh failed"
-        );
+        amod_tests::make_credentials(&secrets, 5);
         let port = amod_bus::free_local_port().unwrap_or_else(|e| panic!("{e}"));
         let endpoint = format!("tcp/127.0.0.1:{port}");
         let child = Command::new(ROUTER)
