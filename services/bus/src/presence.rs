@@ -20,16 +20,27 @@ pub struct PresenceChange {
     pub alive: bool,
 }
 
-/// The liveliness changes under one pattern, since the watch began.
+/// The liveliness changes under one pattern, since the watch began: first
+/// an arrival for each token alive when it began, then the changes.
 #[derive(Debug)]
 pub struct Presence {
     changes: mpsc::Receiver<PresenceChange>,
+    /// Departures kept by [`Presence::forget_arrivals`], given out first.
+    kept: std::collections::VecDeque<PresenceChange>,
     dropped: std::sync::Arc<std::sync::atomic::AtomicU64>,
     _subscriber: zenoh::pubsub::Subscriber<()>,
 }
 
 impl Presence {
     /// Watches the tokens under `pattern`.
+    ///
+    /// With Zenoh's `history`: the tokens alive already are declared to
+    /// this watch, so their departure is seen too. Without it, a client of
+    /// a router that had listed a token with a liveliness query (as every
+    /// node's startup does) was sent that token's undeclaration but never
+    /// its declaration, and Zenoh dropped it ("Unknown token"): a region
+    /// node killed and restarted by Docker within the silence limit left no
+    /// trace (`deploy/smoke.sh`, check 4).
     pub async fn watch(session: &Session, pattern: &str) -> Result<Self, BusError> {
         let (sender, changes) = mpsc::channel(CAPACITY);
         let dropped = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
@@ -37,6 +48,7 @@ impl Presence {
         let subscriber = session
             .liveliness()
             .declare_subscriber(pattern)
+            .history(true)
             .callback(move |sample| {
                 let change = PresenceChange {
                     key: sample.key_expr().as_str().to_owned(),
@@ -50,6 +62,7 @@ impl Presence {
             .map_err(zenoh_error(format!("watching liveliness {pattern}")))?;
         Ok(Self {
             changes,
+            kept: std::collections::VecDeque::new(),
             dropped,
             _subscriber: subscriber,
         })
@@ -58,6 +71,9 @@ impl Presence {
     /// Waits for the next change (pending for ever once the session is
     /// closed).
     pub async fn recv(&mut self) -> PresenceChange {
+        if let Some(change) = self.kept.pop_front() {
+            return change;
+        }
         match self.changes.recv().await {
             Some(change) => change,
             None => std::future::pending().await,
@@ -66,7 +82,20 @@ impl Presence {
 
     /// The next change already received, if any.
     pub fn try_recv(&mut self) -> Option<PresenceChange> {
-        self.changes.try_recv().ok()
+        self.kept
+            .pop_front()
+            .or_else(|| self.changes.try_recv().ok())
+    }
+
+    /// Forgets the arrivals received so far and keeps the departures: for
+    /// a watcher that has made sure by itself who is alive (a fleet that
+    /// waited for its nodes), the arrivals of the watch's start are no news,
+    /// while a departure since may be.
+    pub fn forget_arrivals(&mut self) {
+        while let Ok(change) = self.changes.try_recv() {
+            self.kept.push_back(change);
+        }
+        self.kept.retain(|change| !change.alive);
     }
 
     /// Changes dropped because they were not drained in time.

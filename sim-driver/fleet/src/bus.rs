@@ -155,18 +155,23 @@ impl Bus {
 
     /// The regions whose node went away (its liveliness token gone) since
     /// the last call.
+    ///
+    /// Every departure counts, even when a successor's token is alive by
+    /// now: Zenoh tells a token's departure only once no token of its key
+    /// is left, so the node was away, however briefly. (A successor alive
+    /// already was taken for no departure: a region node killed and
+    /// restarted by Docker within a tick left no trace, `deploy/smoke.sh`
+    /// check 4.) The span closes when the region is heard again.
     pub async fn departed_regions(&mut self) -> Vec<u32> {
         let mut gone = Vec::new();
         while let Some(change) = self.region_nodes.try_recv() {
-            gone.extend(departed(&self.keys, &change));
-        }
-        let mut still_gone = Vec::new();
-        for region in gone {
-            if !still_gone.contains(&region) && !self.region_alive(region).await {
-                still_gone.push(region);
+            for region in departed(&self.keys, &change) {
+                if !gone.contains(&region) {
+                    gone.push(region);
+                }
             }
         }
-        still_gone
+        gone
     }
 
     /// Whether a token of `region`'s node is alive now. A departure can be
@@ -178,6 +183,13 @@ impl Bus {
         amod_bus::alive_now(&self.session, &key)
             .await
             .is_ok_and(|alive| !alive.is_empty())
+    }
+
+    /// Forgets the nodes' arrivals seen so far (their tokens alive when the
+    /// watches began), keeping their departures.
+    pub fn forget_arrivals(&mut self) {
+        self.region_nodes.forget_arrivals();
+        self.planner.forget_arrivals();
     }
 
     /// The upper-layer node's comings (`true`) and goings (`false`) since

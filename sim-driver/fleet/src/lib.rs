@@ -66,7 +66,7 @@ pub async fn run(
         return Err(FleetError::BadExpectation(config.expected_regions.clone()));
     }
     let epoch = amod_bus::new_epoch();
-    let bus = Bus::new(
+    let mut bus = Bus::new(
         session,
         keys.clone(),
         epoch,
@@ -82,6 +82,10 @@ pub async fn run(
     let _token = amod_bus::declare_alive(session, own_token.clone()).await?;
     startup::wait_for_other_fleets(session, &keys, &own_token, config, &mut shutdown).await?;
     startup::wait_for_nodes(session, &keys, config, regions, &mut shutdown).await?;
+    // The nodes are there: their tokens' arrivals, queued since the
+    // watches began, are no news (a region's would publish its first tick
+    // to it twice).
+    bus.forget_arrivals();
     let city = sim.city().clone();
     let scenario = &city.scenario;
     let ticks_per_upper = (scenario.upper.step_s / scenario.lower.step_s).round() as u64;
