@@ -181,7 +181,10 @@ pub async fn serve(
         })
     };
     // Declared last: whoever sees the token can rely on the subscriptions.
-    let _token = amod_bus::declare_alive(&session, keys.alive(Role::Dashboard, "0")).await?;
+    // A token of its own (the session's id and the port it serves on), so
+    // that one of two dashboards going away is not taken for both.
+    let token_id = format!("{}-{}", session.zid(), addr.port());
+    let _token = amod_bus::declare_alive(&session, keys.alive(Role::Dashboard, &token_id)).await?;
     tracing::info!(%addr, "dashboard up: http://{addr}/");
     let mut stats = DashboardStats::default();
     let mut published = board.version();
