@@ -109,16 +109,27 @@ pub fn cache_dir() -> std::path::PathBuf {
 /// and `upper.collection_seed`, the number of steps, the format version and
 /// [`COLLECTION_REVISION`], raised when the code changes what is collected).
 pub fn cache_path(scenario: &Scenario, steps: usize) -> std::path::PathBuf {
+    let hash = cache_key(scenario, steps)
+        .bytes()
+        .fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+            (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+        });
+    cache_dir().join(format!("deepc-{}-{hash:016x}.json", scenario.name))
+}
+
+/// The text [`cache_path`] hashes (FNV-1a): the framed scenario as JSON,
+/// with the keys and values of its TOML (serde's form, not `Debug`'s,
+/// which may change with the code while the scenario does not), then the
+/// steps and the revisions.
+fn cache_key(scenario: &Scenario, steps: usize) -> String {
     let mut framed = scenario.clone();
     frame(&mut framed, steps);
-    let key = format!(
-        "{framed:?}|{steps}|v{}|r{COLLECTION_REVISION}",
+    // Cannot fail: a scenario's maps have string keys.
+    let content = serde_json::to_string(&framed).unwrap_or_default();
+    format!(
+        "{content}|{steps}|v{}|r{COLLECTION_REVISION}",
         amod_deepc::data::VERSION
-    );
-    let hash = key.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
-    });
-    cache_dir().join(format!("deepc-{}-{hash:016x}.json", scenario.name))
+    )
 }
 
 /// The collected data for `scenario` (`upper.t_d` steps): from the cache,
@@ -173,4 +184,54 @@ pub fn deepc_settings(
     alpha: f64,
 ) -> Result<DeepcSettings, CacheError> {
     Ok(DeepcSettings::for_city(city, data, alpha, None)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn builtin() -> Scenario {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/builtin.toml");
+        Scenario::read(std::path::Path::new(path)).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    #[test]
+    fn the_cache_key_follows_what_is_collected() {
+        let scenario = builtin();
+        let path = cache_path(&scenario, 3000);
+        assert_eq!(cache_path(&scenario.clone(), 3000), path);
+        let mut larger = scenario.clone();
+        larger.fleet.vehicles += 1;
+        assert_ne!(cache_path(&larger, 3000), path);
+        let mut reseeded = scenario.clone();
+        reseeded.upper.collection_seed += 1;
+        assert_ne!(cache_path(&reseeded, 3000), path);
+        assert_ne!(cache_path(&scenario, 2999), path);
+        // The evaluation's time frame is not what a collection runs on.
+        let mut longer = scenario.clone();
+        longer.time.window_s *= 2.0;
+        longer.time.warmup_s += 600.0;
+        assert_eq!(cache_path(&longer, 3000), path);
+    }
+
+    #[test]
+    fn the_cache_key_is_the_scenario_in_full_not_its_debug_text() {
+        let scenario = builtin();
+        let key = cache_key(&scenario, 3000);
+        let mut parts = key.rsplitn(4, '|');
+        let revision = parts.next().unwrap_or_default();
+        let version = parts.next().unwrap_or_default();
+        let steps = parts.next().unwrap_or_default();
+        let content = parts.next().unwrap_or_default();
+        assert_eq!(steps, "3000");
+        assert_eq!(version, format!("v{}", amod_deepc::data::VERSION));
+        assert_eq!(revision, format!("r{COLLECTION_REVISION}"));
+        // Lossless: the key gives the framed scenario back, so two
+        // scenarios that differ never share a key.
+        let back: Scenario = serde_json::from_str(content).unwrap_or_else(|e| panic!("{e}"));
+        let mut framed = scenario.clone();
+        frame(&mut framed, 3000);
+        assert_eq!(back, framed);
+        assert!(!content.contains("Scenario {"), "{content}");
+    }
 }

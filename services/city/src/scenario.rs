@@ -8,7 +8,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// The paper's regional origin shares Φ^O.
 pub const PAPER_PHI_O: [f64; 5] = [0.06, 0.35, 0.22, 0.29, 0.08];
@@ -55,7 +55,7 @@ pub enum ScenarioError {
 }
 
 /// A whole scenario.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Scenario {
     /// A short name for reports.
@@ -98,7 +98,7 @@ impl Default for Scenario {
 }
 
 /// Where the road network comes from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum NetworkSource {
     /// The built-in generated city.
@@ -108,7 +108,7 @@ pub enum NetworkSource {
 }
 
 /// `[network]`.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct NetworkConfig {
     /// `builtin` or `graphml`.
@@ -137,7 +137,7 @@ impl Default for NetworkConfig {
 }
 
 /// `[regions]`.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RegionsConfig {
     /// Number of regions R.
@@ -170,7 +170,7 @@ impl Default for RegionsConfig {
 }
 
 /// How origin–destination pairs are drawn.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum DemandSource {
     /// The real node pairs of `demand.od_file`, calibrated by IPF.
@@ -182,7 +182,7 @@ pub enum DemandSource {
 }
 
 /// When requests are issued.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ProfileKind {
     /// A constant Poisson rate (the paper).
@@ -192,7 +192,7 @@ pub enum ProfileKind {
 }
 
 /// `[demand]`.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DemandConfig {
     /// `od` or `generated`.
@@ -222,7 +222,7 @@ pub struct DemandConfig {
 }
 
 /// Where an OD table's ends land.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum OdEnds {
     /// On the node nearest the cell's centre.
@@ -250,7 +250,7 @@ impl Default for DemandConfig {
 }
 
 /// `[fleet]`.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FleetSection {
     /// Number of vehicles.
@@ -264,7 +264,7 @@ impl Default for FleetSection {
 }
 
 /// `[time]`.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TimeConfig {
     /// The evaluation window, seconds (metrics count only this).
@@ -283,7 +283,7 @@ impl Default for TimeConfig {
 }
 
 /// `[matching]`.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MatchingConfig {
     /// T_m: a request waits at most this long in the pool, seconds.
@@ -302,7 +302,7 @@ impl Default for MatchingConfig {
 }
 
 /// `[upper]`: the DeePC layer (paper table of hyperparameters).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct UpperConfig {
     /// T_u, seconds.
@@ -350,7 +350,7 @@ impl Default for UpperConfig {
 }
 
 /// `[lower]`: the coverage layer.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LowerConfig {
     /// T_l, seconds: also the fleet's tick.
