@@ -165,10 +165,10 @@ impl Bus {
     pub async fn departed_regions(&mut self) -> Vec<u32> {
         let mut gone = Vec::new();
         while let Some(change) = self.region_nodes.try_recv() {
-            for region in departed(&self.keys, &change) {
-                if !gone.contains(&region) {
-                    gone.push(region);
-                }
+            if let Some(region) = departed(&self.keys, &change)
+                && !gone.contains(&region)
+            {
+                gone.push(region);
             }
         }
         gone
