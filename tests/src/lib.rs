@@ -85,3 +85,18 @@ pub fn make_credentials(dir: &Path, regions: usize) {
         dir.display()
     );
 }
+
+/// Whether something accepts TCP connections on `127.0.0.1:port` within
+/// `timeout` (polled every 50 ms): a process started to listen, a router.
+pub fn listening_within(port: u16, timeout: std::time::Duration) -> bool {
+    let deadline = std::time::Instant::now() + timeout;
+    loop {
+        if std::net::TcpStream::connect(("127.0.0.1", port)).is_ok() {
+            return true;
+        }
+        if std::time::Instant::now() >= deadline {
+            return false;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+}

@@ -315,10 +315,7 @@ async fn the_compose_services_run_as_processes_give_the_embedded_metrics() {
         Ok(child) => nodes.0.push(("router".to_owned(), child)),
         Err(e) => panic!("cannot start the router: {e}"),
     }
-    let listening = (0..200).any(|_| {
-        std::thread::sleep(Duration::from_millis(50));
-        std::net::TcpStream::connect(("127.0.0.1", port)).is_ok()
-    });
+    let listening = amod_tests::listening_within(port, Duration::from_secs(10));
     assert!(listening, "the router does not listen on {endpoint}");
 
     // Every other service: its command with host paths, reaching the router

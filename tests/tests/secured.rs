@@ -79,14 +79,11 @@ impl Deployment {
             .spawn()
             .unwrap_or_else(|e| panic!("amod-router: {e}"));
         self.router = Some(router);
-        // Until it listens.
-        for _ in 0..100 {
-            if std::net::TcpStream::connect(("127.0.0.1", self.port)).is_ok() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        panic!("amod-router does not listen on {}", self.endpoint);
+        assert!(
+            amod_tests::listening_within(self.port, Duration::from_secs(5)),
+            "amod-router does not listen on {}",
+            self.endpoint
+        );
     }
 
     fn kill_router(&mut self) {

@@ -99,14 +99,24 @@ fn has_integration_test(dir: &Path, manifest: &toml::Table) -> bool {
     })
 }
 
+/// Every member: its folder (as listed), its directory and its manifest.
+fn packages() -> Vec<(String, std::path::PathBuf, toml::Table)> {
+    members()
+        .into_iter()
+        .map(|member| {
+            let dir = amod_tests::workspace_file(&member);
+            let manifest = read_manifest(&dir.join("Cargo.toml"));
+            (member, dir, manifest)
+        })
+        .collect()
+}
+
 #[test]
 fn every_binary_is_built_by_the_test_command() {
     let mut unbuilt = Vec::new();
     let mut gated = Vec::new();
     let mut all = BTreeSet::new();
-    for member in members() {
-        let dir = amod_tests::workspace_file(&member);
-        let manifest = read_manifest(&dir.join("Cargo.toml"));
+    for (member, dir, manifest) in packages() {
         let names = binaries(&dir, &manifest);
         if !names.is_empty() && !has_integration_test(&dir, &manifest) {
             unbuilt.push(format!("{member} ({})", join(&names)));
@@ -145,11 +155,10 @@ fn every_binary_is_built_by_the_test_command() {
 
 #[test]
 fn the_tests_run_only_workspace_binaries() {
-    let mut all = BTreeSet::new();
-    for member in members() {
-        let dir = amod_tests::workspace_file(&member);
-        all.extend(binaries(&dir, &read_manifest(&dir.join("Cargo.toml"))));
-    }
+    let all: BTreeSet<String> = packages()
+        .iter()
+        .flat_map(|(_, dir, manifest)| binaries(dir, manifest))
+        .collect();
     let mut unknown = Vec::new();
     let mut files = 0;
     let dir = amod_tests::workspace_file("tests/tests");

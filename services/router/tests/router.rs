@@ -64,16 +64,13 @@ impl Router {
         router
     }
 
-    /// Polls the port until the router accepts TCP connections (10 s at most).
+    /// Waits until the router accepts TCP connections (10 s at most).
     fn wait_listening(&self, port: u16) {
-        let deadline = Instant::now() + Duration::from_secs(10);
-        while Instant::now() < deadline {
-            if std::net::TcpStream::connect(("127.0.0.1", port)).is_ok() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        panic!("amod-router does not listen on {}", self.endpoint);
+        assert!(
+            amod_tests::listening_within(port, Duration::from_secs(10)),
+            "amod-router does not listen on {}",
+            self.endpoint
+        );
     }
 
     fn password_file(&self, user: &str) -> PathBuf {

@@ -174,10 +174,10 @@ impl Bus {
         gone
     }
 
-    /// Whether a token of `region`'s node is alive now. A departure can be
-    /// seen late: a killed node's token goes only when its lease ends, by
-    /// when its successor has declared the same key and answered; such a
-    /// departure is none. (A failed query counts as gone.)
+    /// Whether a token of `region`'s node is alive now (a failed query
+    /// counts as gone): lockstep asks it of a departure seen while it
+    /// waits for a tick's answers, and takes one whose successor is alive
+    /// already for no departure (the successor answers the tick).
     pub async fn region_alive(&self, region: u32) -> bool {
         let key = self.keys.alive(Role::Coverage, &region.to_string());
         amod_bus::alive_now(&self.session, &key)
