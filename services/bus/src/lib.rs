@@ -14,6 +14,7 @@ pub use zenoh::Session;
 
 mod assembler;
 mod clock;
+mod inbox;
 mod node;
 mod presence;
 mod report_rejections;
@@ -23,6 +24,7 @@ pub use assembler::{Assembler, Next, Refused, Slot};
 pub use clock::{
     Clock, ClockArgs, ClockError, MAX_LAG_TICKS, MAX_SKEW_TICKS, OFF_CLOCK, WallClock, unix_now_s,
 };
+pub use inbox::{Admitted, Inbox, NewRun, Stamped, Verdict, verdict};
 pub use node::{
     NodeArgs, NodeContext, NodeSetup, VEHICLE_ELSEWHERE, VEHICLE_ID_TWICE, VEHICLE_ID_UNKNOWN,
     drop_misfiled_vehicles, node_main, on_known_nodes,

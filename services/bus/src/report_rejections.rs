@@ -95,7 +95,9 @@ impl RejectionReporter {
         let recent = self
             .last_sent
             .is_some_and(|sent| at.saturating_duration_since(sent) < REPORT_EVERY);
-        if counts.is_empty() || counts == self.sent || (recent && !now) {
+        // At the run's last tick always, even with nothing refused: the
+        // fleet can then tell "none" from "not heard".
+        if !now && (counts.is_empty() || counts == self.sent || recent) {
             return None;
         }
         self.sent = counts;
@@ -170,15 +172,54 @@ mod tests {
             .unwrap_or_default();
         assert_eq!(counts(&forced), [("clock: decode", 2)]);
         // A new run counts from its start.
-        assert_eq!(
-            reporter.due(8, true, t0),
-            None,
-            "nothing since the run began"
-        );
+        assert_eq!(reporter.due(8, false, t0), None, "nothing since it began");
         rejections.count("plan: late");
         let next = reporter.due(8, true, t0).unwrap_or_default();
         assert_eq!(next.epoch, 8);
         assert_eq!(counts(&next), [("plan: late", 1)]);
+        let _ = session.close().await;
+    }
+
+    /// The promise of docs/protocol.md: at the run's last tick the counts
+    /// are told whatever they are, so that a clean run says "none" (the
+    /// reporter published nothing then, on e70069a) and an unchanged
+    /// count is told again.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn the_last_tick_tells_the_counts_even_none_or_unchanged() {
+        let session = zenoh::open(
+            crate::loopback_args(None, None)
+                .to_config()
+                .unwrap_or_default(),
+        )
+        .await
+        .unwrap_or_else(|e| panic!("{e}"));
+        let rejections = Rejections::default();
+        let mut reporter = RejectionReporter::new(
+            &session,
+            "amod/test-report/rejections/coverage/0".into(),
+            rejections.clone(),
+        )
+        .await
+        .unwrap_or_else(|e| panic!("{e}"));
+        let t0 = Instant::now();
+        let clean = reporter.due(7, true, t0);
+        assert_eq!(
+            clean,
+            Some(RejectionCounts {
+                epoch: 7,
+                counts: Vec::new()
+            }),
+            "a clean run's last tick"
+        );
+        rejections.count("requests: late");
+        let told = reporter.due(7, false, t0).unwrap_or_default();
+        reporter.last_sent = Some(t0);
+        let again = reporter.due(7, true, t0 + Duration::from_millis(1));
+        assert_eq!(
+            again.as_ref(),
+            Some(&told),
+            "unchanged, yet told at the end"
+        );
         let _ = session.close().await;
     }
 }

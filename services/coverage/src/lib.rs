@@ -25,12 +25,10 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use amod_bus::{
-    BusError, Clock, OFF_CLOCK, Publisher, Rejections, Session, Shutdown, Subscription, WallClock,
-};
+use amod_bus::{BusError, Clock, Inbox, Publisher, Rejections, Session, Shutdown, WallClock};
 use amod_city::City;
 use amod_proto::keys::Role;
-use amod_proto::v1::{RegionVehicles, RequestEvents, Tick, TransferPlan};
+use amod_proto::v1::Tick;
 use amod_proto::{KeyError, Keys};
 
 mod args;
@@ -38,7 +36,7 @@ mod node;
 mod plan;
 
 pub use args::Args;
-pub use node::{Output, RegionNode};
+pub use node::{Input, Output, RegionNode};
 
 /// What the node does.
 #[derive(Debug, Clone, PartialEq)]
@@ -136,96 +134,27 @@ pub async fn run(
     let keys = Keys::new(&config.fleet)?;
     let rejections = Rejections::default();
     let region = config.region;
-    let wall_clock = config.wall_clock.clone();
     let fresh = {
         let (city, config, rejections) = (city.clone(), config.clone(), rejections.clone());
         move || RegionNode::new(city.clone(), config.clone(), rejections.clone())
     };
     let mut node = fresh()?;
-    let mut runs = amod_bus::Runs::watch(&session, &keys).await?;
-    let mut clock = Clock::new(&session, &keys.clock(), wall_clock, rejections.clone()).await?;
-    let mut vehicles: Subscription<RegionVehicles> =
-        Subscription::new(&session, &keys.region_vehicles(region), rejections.clone()).await?;
-    let mut requests: Subscription<RequestEvents> =
-        Subscription::new(&session, &keys.requests(), rejections.clone()).await?;
-    let mut plans: Subscription<TransferPlan> =
-        Subscription::new(&session, &keys.plan(), rejections.clone()).await?;
+    let mut inbox = inbox(&session, &keys, &config, &rejections).await?;
     let targets = Publisher::new(&session, keys.region_targets(region)).await?;
     let reports = Publisher::new(&session, keys.region_report(region)).await?;
-    let reporter_id = if config.warmup_only {
-        format!("{region}-warmup")
-    } else {
-        region.to_string()
-    };
-    let mut reporter = amod_bus::RejectionReporter::new(
-        &session,
-        keys.rejections(Role::Coverage, &reporter_id),
-        rejections.clone(),
-    )
-    .await?;
     // Declared last: whoever sees the token can rely on the subscriptions.
     let _token =
         amod_bus::declare_alive(&session, keys.alive(Role::Coverage, &region.to_string())).await?;
     tracing::info!(region, "region node up");
-    loop {
-        // Only the run served is taken in hand; the first message of a new
-        // one starts the node afresh (docs/protocol.md, "Runs and epochs").
-        macro_rules! admit {
-            ($epoch:expr, $part:expr) => {
-                match runs.take($epoch) {
-                    Ok(true) => node = fresh()?,
-                    Ok(false) => {}
-                    Err(refusal) => {
-                        node.reject(format!("{}: {}", $part, refusal.reason()));
-                        continue;
-                    }
-                }
-            };
+    while let Some(admitted) = inbox.next(&mut shutdown).await {
+        // The first message of a new run starts the node afresh
+        // (docs/protocol.md, "Runs and epochs").
+        if admitted.new_run.is_some_and(|run| run.after_another) {
+            node = fresh()?;
         }
-        let mut last = false;
-        let outputs = tokio::select! {
-            _ = runs.next() => continue,
-            tick = clock.recv() => {
-                let Some(tick) = tick else { break };
-                let tick = tick.message;
-                if !clock.is_own() {
-                    admit!(tick.epoch, "clock");
-                }
-                last = tick.last;
-                let outputs = node.on_tick(tick);
-                if last {
-                    runs.end();
-                }
-                outputs
-            }
-            snapshot = vehicles.recv() => {
-                let Some(snapshot) = snapshot else { break };
-                let part = format!("region/{region}/vehicles");
-                if clock.refuses(snapshot.message.tick_seq) {
-                    node.reject(format!("{part}: {OFF_CLOCK}"));
-                    continue;
-                }
-                admit!(snapshot.message.epoch, part);
-                node.on_snapshot(snapshot.message)
-            }
-            events = requests.recv() => {
-                let Some(events) = events else { break };
-                if clock.refuses(events.message.tick_seq) {
-                    node.reject(format!("requests: {OFF_CLOCK}"));
-                    continue;
-                }
-                admit!(events.message.epoch, "requests");
-                node.on_events(events.message)
-            }
-            plan = plans.recv() => {
-                let Some(plan) = plan else { break };
-                admit!(plan.message.epoch, "plan");
-                node.on_plan(plan.message)
-            }
-            _ = shutdown.wait() => break,
-        };
+        let outputs = node.on_input(admitted.input);
         // Before the answer to the last tick: the fleet then holds them.
-        reporter.publish(runs.epoch(), last).await;
+        inbox.settle().await;
         for output in outputs {
             match output {
                 Output::Report(report) => reports.put(&report).await?,
@@ -236,4 +165,48 @@ pub async fn run(
     let stats = node.stats();
     tracing::info!(region, ticks = stats.ticks, "region node down");
     Ok(stats)
+}
+
+/// The node's intake: its clock, its region's snapshots, the requests and
+/// the plan; its refusals told on `rejections/coverage/<r>` (a warm-up
+/// stand-in's on `<r>-warmup`).
+async fn inbox(
+    session: &Session,
+    keys: &Keys,
+    config: &NodeConfig,
+    rejections: &Rejections,
+) -> Result<Inbox<Input>, BusError> {
+    let region = config.region;
+    let runs = amod_bus::Runs::watch(session, keys).await?;
+    let clock = Clock::new(
+        session,
+        &keys.clock(),
+        config.wall_clock.clone(),
+        rejections.clone(),
+    )
+    .await?;
+    let reporter_id = if config.warmup_only {
+        format!("{region}-warmup")
+    } else {
+        region.to_string()
+    };
+    let reporter = amod_bus::RejectionReporter::new(
+        session,
+        keys.rejections(Role::Coverage, &reporter_id),
+        rejections.clone(),
+    )
+    .await?;
+    let mut inbox = Inbox::new(runs, clock, Input::Tick, rejections.clone()).report_with(reporter);
+    inbox
+        .subscribe(session, &keys.region_vehicles(region), |r| {
+            Input::Snapshot(r.message)
+        })
+        .await?;
+    inbox
+        .subscribe(session, &keys.requests(), |r| Input::Events(r.message))
+        .await?;
+    inbox
+        .subscribe(session, &keys.plan(), |r| Input::Plan(r.message))
+        .await?;
+    Ok(inbox)
 }

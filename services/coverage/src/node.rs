@@ -39,6 +39,20 @@ pub enum Output {
     Targets(TargetBatch),
 }
 
+/// Everything a region node reacts to (admitted by its
+/// [`amod_bus::Inbox`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Input {
+    /// A tick of the clock.
+    Tick(Tick),
+    /// The snapshot of the region's vehicles.
+    Snapshot(RegionVehicles),
+    /// A tick's request events.
+    Events(RequestEvents),
+    /// The upper layer's plan.
+    Plan(TransferPlan),
+}
+
 /// The parts of one tick.
 #[derive(Debug, Default)]
 struct TickParts {
@@ -149,6 +163,16 @@ impl RegionNode {
             warmup_only: self.config.warmup_only,
             rejected: self.rejections.snapshot(),
             ..self.stats.clone()
+        }
+    }
+
+    /// Takes one input in hand; returns what to publish.
+    pub fn on_input(&mut self, input: Input) -> Vec<Output> {
+        match input {
+            Input::Tick(tick) => self.on_tick(tick),
+            Input::Snapshot(snapshot) => self.on_snapshot(snapshot),
+            Input::Events(events) => self.on_events(events),
+            Input::Plan(plan) => self.on_plan(plan),
         }
     }
 

@@ -18,7 +18,7 @@ use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Duration;
 
-use amod_bus::{BusError, Rejections, Session, Shutdown, Subscription};
+use amod_bus::{BusError, Inbox, Rejections, Session, Shutdown};
 use amod_city::City;
 use amod_proto::keys::Role;
 use amod_proto::v1::{
@@ -108,38 +108,114 @@ pub async fn run(
     serve(listener, session, city, config.fleet, shutdown).await
 }
 
-/// The bus side of the dashboard: what it subscribes to.
-struct Feeds {
-    clock: Subscription<Tick>,
-    vehicles: Subscription<RegionVehicles>,
-    requests: Subscription<RequestEvents>,
-    reports: Subscription<RegionReport>,
-    plan: Subscription<TransferPlan>,
-    targets: Subscription<TargetBatch>,
-    lp_targets: Subscription<TargetBatch>,
-    counts: Subscription<RejectionCounts>,
-    presence: amod_bus::Presence,
+/// Everything the dashboard reacts to (admitted by its
+/// [`amod_bus::Inbox`]; presence and the publication timer are its own).
+#[derive(Debug)]
+enum Input {
+    Tick(Tick),
+    Snapshot(Option<u32>, RegionVehicles),
+    Events(RequestEvents),
+    Report(Option<u32>, RegionReport),
+    Plan(TransferPlan),
+    /// Targets of a region node (its key's region), or of the LP (`None`).
+    Targets(Option<u32>, TargetBatch),
+    /// A node's refusal counts, with the `<role>/<id>` its key names.
+    Counts(Option<String>, RejectionCounts),
+    Presence(amod_bus::PresenceChange),
+    /// Time to publish the state to the page, if it changed.
+    Publish,
 }
 
-impl Feeds {
-    async fn new(
-        session: &Session,
-        keys: &Keys,
-        rejections: &Rejections,
-    ) -> Result<Self, BusError> {
-        let r = || rejections.clone();
-        Ok(Self {
-            clock: Subscription::new(session, &keys.clock(), r()).await?,
-            vehicles: Subscription::new(session, &keys.all_region_vehicles(), r()).await?,
-            requests: Subscription::new(session, &keys.requests(), r()).await?,
-            reports: Subscription::new(session, &keys.all_region_reports(), r()).await?,
-            plan: Subscription::new(session, &keys.plan(), r()).await?,
-            targets: Subscription::new(session, &keys.all_region_targets(), r()).await?,
-            lp_targets: Subscription::new(session, &keys.lp_targets(), r()).await?,
-            counts: Subscription::new(session, &keys.all_rejections(), r()).await?,
-            presence: amod_bus::Presence::watch(session, &keys.every_alive()).await?,
-        })
+impl Input {
+    /// Takes a message in hand on `board`.
+    fn apply(self, board: &mut Board, keys: &Keys) {
+        match self {
+            Input::Tick(tick) => board.on_tick(&tick),
+            Input::Snapshot(region, snapshot) => board.on_snapshot(region, snapshot),
+            Input::Events(events) => board.on_events(&events),
+            Input::Report(region, report) => board.on_report(region, report),
+            Input::Plan(plan) => board.on_plan(&plan),
+            Input::Targets(region, batch) => board.on_targets(region, &batch),
+            Input::Counts(Some(node), counts) => board.on_node_counts(&node, &counts),
+            Input::Counts(None, _) => {}
+            Input::Presence(change) => {
+                if let Some(node) = keys.alive_of(&change.key) {
+                    board.on_presence(node, change.alive);
+                }
+            }
+            Input::Publish => {}
+        }
     }
+}
+
+/// The dashboard's intake: every key it shows, the liveliness tokens and
+/// its publication timer. It tells no refusals on the bus (it publishes
+/// nothing but its token): it shows them.
+async fn inbox(
+    session: &Session,
+    keys: &Keys,
+    rejections: &Rejections,
+) -> Result<Inbox<Input>, BusError> {
+    let runs = amod_bus::Runs::watch(session, keys).await?;
+    let clock = amod_bus::Clock::new(session, &keys.clock(), None, rejections.clone()).await?;
+    let mut inbox = Inbox::new(runs, clock, Input::Tick, rejections.clone());
+    let k = keys.clone();
+    inbox
+        .subscribe(session, &keys.all_region_vehicles(), move |r| {
+            Input::Snapshot(k.region_of(&r.key), r.message)
+        })
+        .await?;
+    inbox
+        .subscribe(session, &keys.requests(), |r| Input::Events(r.message))
+        .await?;
+    let k = keys.clone();
+    inbox
+        .subscribe(session, &keys.all_region_reports(), move |r| {
+            Input::Report(k.region_of(&r.key), r.message)
+        })
+        .await?;
+    inbox
+        .subscribe(session, &keys.plan(), |r| Input::Plan(r.message))
+        .await?;
+    let k = keys.clone();
+    inbox
+        .subscribe(session, &keys.all_region_targets(), move |r| {
+            // A region's targets on a key naming none are shown as such.
+            Input::Targets(Some(k.region_of(&r.key).unwrap_or(u32::MAX)), r.message)
+        })
+        .await?;
+    inbox
+        .subscribe(session, &keys.lp_targets(), |r| {
+            Input::Targets(None, r.message)
+        })
+        .await?;
+    let k = keys.clone();
+    inbox
+        .subscribe(session, &keys.all_rejections(), move |r| {
+            let node = k
+                .rejections_of(&r.key)
+                .map(|(role, id)| format!("{role}/{id}"));
+            Input::Counts(node, r.message)
+        })
+        .await?;
+    let presence = amod_bus::Presence::watch(session, &keys.every_alive()).await?;
+    inbox.local(futures_util::stream::unfold(
+        presence,
+        |mut presence| async move {
+            let change = presence.recv().await;
+            Some((Input::Presence(change), presence))
+        },
+    ));
+    let mut publish = tokio::time::interval(PUBLISH_EVERY);
+    publish.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    inbox.local(futures_util::stream::unfold(
+        publish,
+        |mut publish| async move {
+            publish.tick().await;
+            Some((Input::Publish, publish))
+        },
+    ));
+    Ok(inbox)
 }
 
 /// Runs the dashboard on `listener` until `shutdown`.
@@ -154,9 +230,9 @@ pub async fn serve(
     let keys = Keys::new(fleet)?;
     let rejections = Rejections::default();
     let mut board = Board::new(city.clone(), rejections.clone());
-    let mut runs = amod_bus::Runs::watch(&session, &keys).await?;
-    let mut feeds = Feeds::new(&session, &keys, &rejections).await?;
-    // Who is alive already (the watch sees changes only).
+    let mut inbox = inbox(&session, &keys, &rejections).await?;
+    // Who is alive already, for the first state shown (the watch tells
+    // them too, a moment later).
     for key in amod_bus::alive_now(&session, &keys.every_alive()).await? {
         if let Some(node) = keys.alive_of(&key) {
             board.on_presence(node, true);
@@ -187,84 +263,32 @@ pub async fn serve(
     let _token = amod_bus::declare_alive(&session, keys.alive(Role::Dashboard, &token_id)).await?;
     tracing::info!(%addr, "dashboard up: http://{addr}/");
     let mut stats = DashboardStats::default();
-    let mut published = board.version();
-    let mut publish = tokio::time::interval(PUBLISH_EVERY);
-    publish.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-    loop {
+    // What was shown last: the board's version and the refusals counted
+    // (the inbox counts its own without touching the board).
+    let mut published = (board.version(), rejections.total());
+    while let Some(admitted) = inbox.next(&mut shutdown).await {
         // Only the run served is shown; the first message of a new one
         // starts the board afresh (docs/protocol.md, "Runs and epochs").
-        macro_rules! admit {
-            ($epoch:expr, $part:expr) => {
-                match runs.take($epoch) {
-                    Ok(true) => board.start_run(),
-                    Ok(false) => {}
-                    Err(refusal) => {
-                        board.reject(format!("{}: {}", $part, refusal.reason()));
-                        continue;
-                    }
-                }
-            };
+        if admitted.new_run.is_some_and(|run| run.after_another) {
+            board.start_run();
         }
-        tokio::select! {
-            _ = runs.next() => continue,
-            Some(tick) = feeds.clock.recv() => {
-                admit!(tick.message.epoch, "clock");
-                board.on_tick(&tick.message);
-                if tick.message.last {
-                    runs.end();
-                }
+        if let Input::Publish = admitted.input {
+            let now = (board.version(), rejections.total());
+            if now != published {
+                published = now;
+                let view = StateView::of(
+                    &board,
+                    fleet,
+                    inbox.epoch(),
+                    view::resident_bytes(),
+                    shared.open_streams(),
+                );
+                state_sender.send_replace(Arc::new(to_json(&view)));
+                stats.published += 1;
             }
-            Some(snapshot) = feeds.vehicles.recv() => {
-                admit!(snapshot.message.epoch, "region/*/vehicles");
-                board.on_snapshot(keys.region_of(&snapshot.key), snapshot.message);
-            }
-            Some(events) = feeds.requests.recv() => {
-                admit!(events.message.epoch, "requests");
-                board.on_events(&events.message);
-            }
-            Some(report) = feeds.reports.recv() => {
-                admit!(report.message.epoch, "region/*/report");
-                board.on_report(keys.region_of(&report.key), report.message);
-            }
-            Some(plan) = feeds.plan.recv() => {
-                admit!(plan.message.epoch, "plan");
-                board.on_plan(&plan.message);
-            }
-            Some(batch) = feeds.targets.recv() => {
-                admit!(batch.message.epoch, "region/*/targets");
-                board.on_targets(Some(keys.region_of(&batch.key).unwrap_or(u32::MAX)), &batch.message);
-            }
-            Some(batch) = feeds.lp_targets.recv() => {
-                admit!(batch.message.epoch, "lp/targets");
-                board.on_targets(None, &batch.message);
-            }
-            Some(counts) = feeds.counts.recv() => {
-                let Some((role, id)) = keys.rejections_of(&counts.key) else { continue };
-                admit!(counts.message.epoch, "rejections");
-                board.on_node_counts(&format!("{role}/{id}"), &counts.message);
-            }
-            change = feeds.presence.recv() => {
-                if let Some(node) = keys.alive_of(&change.key) {
-                    board.on_presence(node, change.alive);
-                }
-            }
-            _ = publish.tick() => {
-                if board.version() != published {
-                    published = board.version();
-                    let view = StateView::of(
-                        &board,
-                        fleet,
-                        runs.epoch(),
-                        view::resident_bytes(),
-                        shared.open_streams(),
-                    );
-                    state_sender.send_replace(Arc::new(to_json(&view)));
-                    stats.published += 1;
-                }
-                continue;
-            }
-            _ = shutdown.wait() => break,
+            continue;
         }
+        admitted.input.apply(&mut board, &keys);
         stats.messages += 1;
     }
     match server.await {

@@ -30,18 +30,16 @@ mod planner;
 mod solve;
 
 pub use args::Args;
-pub use planner::{Action, FORECAST_GRACE, Notice, Planner};
+pub use planner::{Action, FORECAST_GRACE, Input, Notice, Planner};
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use amod_bus::{
-    Admit, BusError, Publisher, Rejections, Session, Shutdown, Subscription, WallClock,
-};
+use amod_bus::{BusError, Inbox, Publisher, Rejections, Session, Shutdown, WallClock};
 use amod_deepc_core::Model;
 use amod_proto::keys::Role;
-use amod_proto::v1::{self, DemandForecast, RegionReport};
+use amod_proto::v1::{self, DemandForecast};
 use amod_proto::{KeyError, Keys};
 use rand::Rng;
 use rand_distr::{Distribution, Exp1};
@@ -378,14 +376,6 @@ pub fn random_ratios(rng: &mut impl Rng, regions: usize) -> Vec<f64> {
     theta
 }
 
-/// Sleeps until `at`, or for ever without one.
-async fn sleep_until_some(at: Option<tokio::time::Instant>) {
-    match at {
-        Some(at) => tokio::time::sleep_until(at).await,
-        None => std::future::pending().await,
-    }
-}
-
 /// Runs the node until `shutdown`; returns what it recorded.
 pub async fn run(
     session: Session,
@@ -394,158 +384,175 @@ pub async fn run(
 ) -> Result<PlannerOutput, PlannerError> {
     let keys = Keys::new(&config.fleet)?;
     let rejections = Rejections::default();
-    let mut reports: Subscription<RegionReport> =
-        Subscription::new(&session, &keys.all_region_reports(), rejections.clone()).await?;
-    let mut clock = amod_bus::Clock::new(
-        &session,
-        &keys.clock(),
-        config.wall_clock.clone(),
-        rejections.clone(),
-    )
-    .await?;
-    let mut forecasts: Subscription<DemandForecast> =
-        Subscription::new(&session, &keys.forecast(), rejections.clone()).await?;
+    let mut inbox = inbox(&session, &keys, &config, &rejections).await?;
     let plans = Publisher::new(&session, keys.plan()).await?;
-    let mut reporter = amod_bus::RejectionReporter::new(
-        &session,
-        keys.rejections(Role::Deepc, if config.warmup_only { "warmup" } else { "0" }),
-        rejections.clone(),
-    )
-    .await?;
     let _token = amod_bus::declare_alive(&session, keys.alive(Role::Deepc, "0")).await?;
-    let window_file = match &config.mode {
-        PlannerMode::Deepc(settings) => settings.window_file.clone(),
-        PlannerMode::Random => None,
-    };
-    let instances_file = match &config.mode {
-        PlannerMode::Deepc(settings) => settings.instances_file.clone(),
-        PlannerMode::Random => None,
-    };
-    if let (Some(path), PlannerMode::Deepc(settings)) = (&instances_file, &config.mode) {
-        files::start_instances(path, settings)?;
-    }
-    let window = window_file
+    let mut files = NodeFiles::open(&config)?;
+    let window = files
+        .window
         .as_deref()
         .and_then(|path| files::load_window(path, &config.fleet))
         .unwrap_or_default();
     let fresh_config = config.clone();
-    let record = config.record.clone();
-    let mut recorded = 0;
     let mut planner = Planner::new(config, window, rejections.clone());
-    let mut runs = amod_bus::Runs::watch(&session, &keys).await?;
     // Latency: from the last report in to the plan out.
     let mut last_report = std::time::Instant::now();
     let mut latencies: Vec<(u64, u64)> = Vec::new();
     // The step whose plan waits for its forecast, and until when.
     let mut forecast_wait: Option<(u64, tokio::time::Instant)> = None;
-    loop {
-        // Only the run served is taken in hand; the first message of a new
-        // one starts the planner afresh with an empty past (the model is
-        // kept), unless it is the run of the window resumed from.
-        macro_rules! admit {
-            ($epoch:expr, $part:expr) => {
-                let served = runs.epoch();
-                match runs.admit($epoch) {
-                    Admit::Current => {}
-                    Admit::NewRun => {
-                        let resumed = planner.window_epoch();
-                        if served != 0 || (resumed != 0 && resumed != $epoch) {
-                            tracing::info!(epoch = $epoch, "serving a new run afresh");
-                            planner = Planner::new(
-                                fresh_config.clone(),
-                                Window::default(),
-                                rejections.clone(),
-                            );
-                        }
-                    }
-                    Admit::Refused(refusal) => {
-                        rejections.count(format!("{}: {}", $part, refusal.reason()));
-                        continue;
-                    }
-                }
-            };
+    while let Some(admitted) = inbox.next(&mut shutdown).await {
+        // The first message of a new run starts the planner afresh with an
+        // empty past (the model is kept), unless it is the run of the
+        // window resumed from.
+        if let Some(run) = admitted.new_run {
+            let resumed = planner.window_epoch();
+            if run.after_another || (resumed != 0 && resumed != run.epoch) {
+                tracing::info!(epoch = run.epoch, "serving a new run afresh");
+                planner = Planner::new(fresh_config.clone(), Window::default(), rejections.clone());
+            }
         }
-        let mut last = false;
-        tokio::select! {
-            _ = runs.next() => continue,
-            tick = clock.recv() => match tick {
-                Some(t) => {
-                    if !clock.is_own() {
-                        admit!(t.message.epoch, "clock");
-                    }
-                    planner.take_tick(&t.message);
-                    last = t.message.last;
-                    if last {
-                        runs.end();
-                    }
-                }
-                None => break,
-            },
-            report = reports.recv() => {
-                let Some(report) = report else { break };
-                admit!(report.message.epoch, "region/*/report");
-                last_report = std::time::Instant::now();
-                let key_region = keys.region_of(&report.key);
-                planner.take_report(key_region, report.message);
-            }
-            forecast = forecasts.recv() => {
-                let Some(forecast) = forecast else { break };
-                admit!(forecast.message.epoch, "forecast");
-                planner.take_forecast(forecast.message);
-            }
-            _ = sleep_until_some(forecast_wait.map(|(_, at)| at)) => {
-                if let Some((step, _)) = forecast_wait.take() {
-                    planner.give_up_forecast(step);
-                }
-            }
-            _ = shutdown.wait() => break,
+        match admitted.input {
+            Input::Report { .. } => last_report = std::time::Instant::now(),
+            Input::ForecastOverdue(_) => forecast_wait = None,
+            _ => {}
         }
-        reporter.publish(runs.epoch(), last).await;
+        planner.take(admitted.input);
+        inbox.settle().await;
         // One step at a time: each plan goes out as soon as it is made.
         while let Some(actions) = planner.next_actions() {
             for action in actions {
-                match action {
-                    Action::Publish(plan) => {
-                        // The plan belongs to the run served.
-                        let plan = v1::TransferPlan {
-                            epoch: runs.epoch(),
-                            ..plan
-                        };
-                        plans.put(&plan).await?;
-                        let latency_us = last_report.elapsed().as_micros() as u64;
-                        tracing::debug!(step = plan.step, latency_us, "plan published");
-                        latencies.push((plan.step, latency_us));
-                    }
-                    Action::SaveWindow(window) => {
-                        if let Some(path) = &window_file {
-                            files::save_window(
-                                path,
-                                &Window {
-                                    epoch: runs.epoch(),
-                                    ..window
-                                },
-                            );
-                        }
-                    }
-                    Action::RecordInstance(instance) => {
-                        if let Some(path) = &instances_file {
-                            files::append_instance(path, &instance);
-                        }
-                    }
-                    Action::Warn(notice) => tracing::warn!("{notice}"),
+                if let Some(step) = files.perform(action, &plans, inbox.epoch()).await? {
+                    let latency_us = last_report.elapsed().as_micros() as u64;
+                    tracing::debug!(step, latency_us, "plan published");
+                    latencies.push((step, latency_us));
                 }
             }
         }
-        if let Some(record) = &record {
-            recorded = files::keep_record(record, planner.recorded(), recorded);
-        }
+        files.keep_record(&planner);
         forecast_wait = match (planner.awaiting_forecast(), forecast_wait) {
             (Some(step), Some((waited, at))) if waited == step => Some((step, at)),
             (Some(step), _) => Some((step, tokio::time::Instant::now() + FORECAST_GRACE)),
             (None, _) => None,
         };
+        inbox.set_alarm(forecast_wait.map(|(step, at)| (at, Input::ForecastOverdue(step))));
     }
     let mut output = planner.into_output();
+    log_latencies(&output, &latencies);
+    output.plan_latency_us = latencies;
+    Ok(output)
+}
+
+/// The node's intake: its clock, the region reports and the forecasts; its
+/// refusals told on `rejections/deepc/0` (a warm-up stand-in's on
+/// `…/warmup`).
+async fn inbox(
+    session: &Session,
+    keys: &Keys,
+    config: &PlannerConfig,
+    rejections: &Rejections,
+) -> Result<Inbox<Input>, BusError> {
+    let runs = amod_bus::Runs::watch(session, keys).await?;
+    let clock = amod_bus::Clock::new(
+        session,
+        &keys.clock(),
+        config.wall_clock.clone(),
+        rejections.clone(),
+    )
+    .await?;
+    let reporter = amod_bus::RejectionReporter::new(
+        session,
+        keys.rejections(Role::Deepc, if config.warmup_only { "warmup" } else { "0" }),
+        rejections.clone(),
+    )
+    .await?;
+    let mut inbox = Inbox::new(runs, clock, Input::Tick, rejections.clone()).report_with(reporter);
+    let report_keys = keys.clone();
+    inbox
+        .subscribe(session, &keys.all_region_reports(), move |r| {
+            Input::Report {
+                key_region: report_keys.region_of(&r.key),
+                report: r.message,
+            }
+        })
+        .await?;
+    inbox
+        .subscribe(session, &keys.forecast(), |r| Input::Forecast(r.message))
+        .await?;
+    Ok(inbox)
+}
+
+/// The files a planner keeps, as its configuration names them.
+struct NodeFiles {
+    window: Option<PathBuf>,
+    instances: Option<PathBuf>,
+    record: Option<Record>,
+    /// Steps written to the record so far.
+    recorded: usize,
+}
+
+impl NodeFiles {
+    /// The files of `config`; an instance record is started afresh.
+    fn open(config: &PlannerConfig) -> Result<Self, PlannerError> {
+        let (window, instances) = match &config.mode {
+            PlannerMode::Deepc(settings) => {
+                if let Some(path) = &settings.instances_file {
+                    files::start_instances(path, settings)?;
+                }
+                (
+                    settings.window_file.clone(),
+                    settings.instances_file.clone(),
+                )
+            }
+            PlannerMode::Random => (None, None),
+        };
+        Ok(Self {
+            window,
+            instances,
+            record: config.record.clone(),
+            recorded: 0,
+        })
+    }
+
+    /// Carries out one of the planner's actions; a plan is published
+    /// under the run served (`epoch`) and its step returned.
+    async fn perform(
+        &mut self,
+        action: Action,
+        plans: &Publisher,
+        epoch: u64,
+    ) -> Result<Option<u64>, PlannerError> {
+        match action {
+            Action::Publish(plan) => {
+                // The plan belongs to the run served.
+                let plan = v1::TransferPlan { epoch, ..plan };
+                plans.put(&plan).await?;
+                return Ok(Some(plan.step));
+            }
+            Action::SaveWindow(window) => {
+                if let Some(path) = &self.window {
+                    files::save_window(path, &Window { epoch, ..window });
+                }
+            }
+            Action::RecordInstance(instance) => {
+                if let Some(path) = &self.instances {
+                    files::append_instance(path, &instance);
+                }
+            }
+            Action::Warn(notice) => tracing::warn!("{notice}"),
+        }
+        Ok(None)
+    }
+
+    /// Writes the steps recorded since the last call (`--record`).
+    fn keep_record(&mut self, planner: &Planner) {
+        if let Some(record) = &self.record {
+            self.recorded = files::keep_record(record, planner.recorded(), self.recorded);
+        }
+    }
+}
+
+/// Logs the plans' latencies (median and largest) as the node stops.
+fn log_latencies(output: &PlannerOutput, latencies: &[(u64, u64)]) {
     let mut sorted: Vec<u64> = latencies.iter().map(|&(_, us)| us).collect();
     sorted.sort_unstable();
     if let (Some(median), Some(max)) = (sorted.get(sorted.len() / 2), sorted.last()) {
@@ -557,8 +564,6 @@ pub async fn run(
             "upper-layer node down"
         );
     }
-    output.plan_latency_us = latencies;
-    Ok(output)
 }
 
 #[cfg(test)]

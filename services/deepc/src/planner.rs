@@ -18,6 +18,25 @@ const STEPS_AHEAD: u64 = 12;
 /// Entries a per-step map holds at most (forecasts, warm-up flags).
 const STEPS_HELD: usize = 32;
 
+/// Everything the planner reacts to (admitted by its [`amod_bus::Inbox`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Input {
+    /// A tick of the clock.
+    Tick(Tick),
+    /// A region report, with the region its key names.
+    Report {
+        /// The region of the key it came on.
+        key_region: Option<u32>,
+        /// The report.
+        report: RegionReport,
+    },
+    /// A demand forecast.
+    Forecast(DemandForecast),
+    /// The wait for the forecast of this step is over
+    /// ([`FORECAST_GRACE`] after its reports were in).
+    ForecastOverdue(u64),
+}
+
 /// What the node has to do.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Action {
@@ -214,6 +233,17 @@ impl Planner {
     pub fn on_forecast(&mut self, forecast: DemandForecast) -> Vec<Action> {
         self.take_forecast(forecast);
         self.drain()
+    }
+
+    /// Takes one input in hand without acting on it (see
+    /// [`next_actions`](Self::next_actions)).
+    pub fn take(&mut self, input: Input) {
+        match input {
+            Input::Tick(tick) => self.take_tick(&tick),
+            Input::Report { key_region, report } => self.take_report(key_region, report),
+            Input::Forecast(forecast) => self.take_forecast(forecast),
+            Input::ForecastOverdue(step) => self.give_up_forecast(step),
+        }
     }
 
     /// Takes a tick without acting on it (see [`next_actions`](Self::next_actions)).

@@ -20,17 +20,16 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use amod_bus::{BusError, OFF_CLOCK, Publisher, Rejections, Session, Shutdown, Subscription};
+use amod_bus::{BusError, Inbox, Publisher, Rejections, Session, Shutdown};
 use amod_city::City;
 use amod_proto::keys::Role;
-use amod_proto::v1::{RegionVehicles, RequestEvents};
 use amod_proto::{KeyError, Keys};
 
 mod args;
 mod node;
 
 pub use args::Args;
-pub use node::LpNode;
+pub use node::{Input, LpNode};
 
 /// What the node does.
 #[derive(Debug, Clone, PartialEq)]
@@ -78,82 +77,20 @@ pub async fn run(
     let keys = Keys::new(&config.fleet)?;
     let rejections = Rejections::default();
     let mut node = LpNode::new(city.clone(), rejections.clone());
-    let mut runs = amod_bus::Runs::watch(&session, &keys).await?;
-    let mut clock = amod_bus::Clock::new(
-        &session,
-        &keys.clock(),
-        config.wall_clock,
-        rejections.clone(),
-    )
-    .await?;
-    let mut vehicles: Subscription<RegionVehicles> =
-        Subscription::new(&session, &keys.all_region_vehicles(), rejections.clone()).await?;
-    let mut requests: Subscription<RequestEvents> =
-        Subscription::new(&session, &keys.requests(), rejections.clone()).await?;
+    let mut inbox = inbox(&session, &keys, config.wall_clock, &rejections).await?;
     let targets = Publisher::new(&session, keys.lp_targets()).await?;
-    let mut reporter = amod_bus::RejectionReporter::new(
-        &session,
-        keys.rejections(Role::Lp, "0"),
-        rejections.clone(),
-    )
-    .await?;
     // Declared last: whoever sees the token can rely on the subscriptions.
     let _token = amod_bus::declare_alive(&session, keys.alive(Role::Lp, "0")).await?;
     tracing::info!("LP node up");
-    loop {
-        // Only the run served is taken in hand; the first message of a new
-        // one starts the node afresh (docs/protocol.md, "Runs and epochs").
-        macro_rules! admit {
-            ($epoch:expr, $part:expr) => {
-                match runs.take($epoch) {
-                    Ok(true) => node = LpNode::new(city.clone(), rejections.clone()),
-                    Ok(false) => {}
-                    Err(refusal) => {
-                        node.reject(format!("{}: {}", $part, refusal.reason()));
-                        continue;
-                    }
-                }
-            };
+    while let Some(admitted) = inbox.next(&mut shutdown).await {
+        // The first message of a new run starts the node afresh
+        // (docs/protocol.md, "Runs and epochs").
+        if admitted.new_run.is_some_and(|run| run.after_another) {
+            node = LpNode::new(city.clone(), rejections.clone());
         }
-        let mut last = false;
-        let outputs = tokio::select! {
-            _ = runs.next() => continue,
-            tick = clock.recv() => {
-                let Some(tick) = tick else { break };
-                let tick = tick.message;
-                if !clock.is_own() {
-                    admit!(tick.epoch, "clock");
-                }
-                last = tick.last;
-                let outputs = node.on_tick(tick);
-                if last {
-                    runs.end();
-                }
-                outputs
-            }
-            snapshot = vehicles.recv() => {
-                let Some(snapshot) = snapshot else { break };
-                let key_region = keys.region_of(&snapshot.key);
-                if clock.refuses(snapshot.message.tick_seq) {
-                    node.reject(format!("region/*/vehicles: {OFF_CLOCK}"));
-                    continue;
-                }
-                admit!(snapshot.message.epoch, "region/*/vehicles");
-                node.on_snapshot(key_region, snapshot.message)
-            }
-            events = requests.recv() => {
-                let Some(events) = events else { break };
-                if clock.refuses(events.message.tick_seq) {
-                    node.reject(format!("requests: {OFF_CLOCK}"));
-                    continue;
-                }
-                admit!(events.message.epoch, "requests");
-                node.on_events(events.message)
-            }
-            _ = shutdown.wait() => break,
-        };
+        let outputs = node.on_input(admitted.input);
         // Before the answer to the last tick: the fleet then holds them.
-        reporter.publish(runs.epoch(), last).await;
+        inbox.settle().await;
         for batch in outputs {
             targets.put(&batch).await?;
         }
@@ -161,4 +98,37 @@ pub async fn run(
     let stats = node.stats();
     tracing::info!(ticks = stats.ticks, "LP node down");
     Ok(stats)
+}
+
+/// The node's intake: its clock, every region's snapshots and the
+/// requests; its refusals told on `rejections/lp/0`.
+async fn inbox(
+    session: &Session,
+    keys: &Keys,
+    wall_clock: Option<amod_bus::WallClock>,
+    rejections: &Rejections,
+) -> Result<Inbox<Input>, BusError> {
+    let runs = amod_bus::Runs::watch(session, keys).await?;
+    let clock =
+        amod_bus::Clock::new(session, &keys.clock(), wall_clock, rejections.clone()).await?;
+    let reporter = amod_bus::RejectionReporter::new(
+        session,
+        keys.rejections(Role::Lp, "0"),
+        rejections.clone(),
+    )
+    .await?;
+    let mut inbox = Inbox::new(runs, clock, Input::Tick, rejections.clone()).report_with(reporter);
+    let snapshot_keys = keys.clone();
+    inbox
+        .subscribe(session, &keys.all_region_vehicles(), move |r| {
+            Input::Snapshot {
+                key_region: snapshot_keys.region_of(&r.key),
+                snapshot: r.message,
+            }
+        })
+        .await?;
+    inbox
+        .subscribe(session, &keys.requests(), |r| Input::Events(r.message))
+        .await?;
+    Ok(inbox)
 }

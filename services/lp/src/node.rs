@@ -32,6 +32,23 @@ impl Slot for TickParts {
     }
 }
 
+/// Everything the LP node reacts to (admitted by its
+/// [`amod_bus::Inbox`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Input {
+    /// A tick of the clock.
+    Tick(Tick),
+    /// A region's snapshot, with the region its key names.
+    Snapshot {
+        /// The region of the key it came on.
+        key_region: Option<u32>,
+        /// The snapshot.
+        snapshot: RegionVehicles,
+    },
+    /// A tick's request events.
+    Events(RequestEvents),
+}
+
 /// The LP baseline node: feed it messages, publish the batches it returns
 /// on `lp/targets`.
 #[derive(Debug)]
@@ -88,6 +105,18 @@ impl LpNode {
     /// Requests waiting for a vehicle, as far as the node knows.
     pub fn pending(&self) -> usize {
         self.pending.len()
+    }
+
+    /// Takes one input in hand; returns the batches to publish.
+    pub fn on_input(&mut self, input: Input) -> Vec<TargetBatch> {
+        match input {
+            Input::Tick(tick) => self.on_tick(tick),
+            Input::Snapshot {
+                key_region,
+                snapshot,
+            } => self.on_snapshot(key_region, snapshot),
+            Input::Events(events) => self.on_events(events),
+        }
     }
 
     /// A tick from the clock.
