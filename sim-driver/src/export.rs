@@ -19,6 +19,7 @@ use std::path::{Path, PathBuf};
 
 use amod_city::regions::PaperMatch;
 use amod_city::{City, Scenario};
+use amod_proto::ticks::Timeline;
 use serde::{Deserialize, Serialize};
 
 use crate::network_report::{NetworkReport, RegionSummary};
@@ -228,9 +229,10 @@ impl TimingFile {
     pub fn new(scenario: &Scenario) -> Self {
         let t_l = scenario.lower.step_s;
         let t_u = scenario.upper.step_s;
-        let per_upper = (t_u / t_l).round() as u64;
+        let run = Timeline::run(scenario.tick_rule(), scenario.warmup_ticks());
+        let per_upper = run.rule().ticks_per_upper();
         let warmup_s = scenario.time.warmup_s;
-        let warmup_ticks = (warmup_s / t_l).round() as u64;
+        let warmup_ticks = scenario.warmup_ticks();
         let (start_s, end_s) = scenario.window();
         Self {
             scenario: scenario.name.clone(),
@@ -253,11 +255,11 @@ impl TimingFile {
             },
             horizon_s: scenario.horizon_s(),
             ticks: TickNumbering {
-                first_seq: 1,
+                first_seq: run.first_seq(),
                 first_time_s: 0.0,
                 seconds_per_tick: t_l,
                 ticks_per_upper_step: per_upper,
-                first_upper_due_seq: 1 + per_upper,
+                first_upper_due_seq: run.first_upper_due_seq(),
                 rule: format!(
                     "tick 1 at time 0, tick s at (s-1)*{t_l} s; upper_due at ticks 1 + m*{per_upper} (m >= 1) with upper_step = m"
                 ),

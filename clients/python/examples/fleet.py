@@ -34,6 +34,7 @@ import zenoh
 from amod.v1 import common_pb2, fleet_pb2
 from amod_client.city import City
 from amod_client.fleet import FleetBus, WallClock, session_config
+from amod_client.ticks import Timeline
 
 IDLE = common_pb2.VEHICLE_STATUS_IDLE
 RELOCATING = common_pb2.VEHICLE_STATUS_RELOCATING
@@ -190,7 +191,6 @@ def main() -> int:
 
     city = City(args.city)
     tick_s, upper_s = city.timing["t_l_s"], city.timing["t_u_s"]
-    per_upper = round(upper_s / tick_s)
     ticks = int(args.hours * 3600 / tick_s)
     fleet = Fleet(city, args.vehicles, args.requests_per_hour, args.reach_km, args.seed)
     regions = list(range(city.region_count))
@@ -202,21 +202,19 @@ def main() -> int:
         if args.expect_deepc:
             bus.wait_alive("deepc", 1)
         answered = applied = skipped = 0
-        clock = WallClock(tick_s, upper_s, args.speed) if args.no_clock else None
+        clock = WallClock(city.timing, args.speed) if args.no_clock else None
         # Without a clock the ticks are numbered by the wall clock, from the
-        # next upper-step boundary; with one, from 1.
-        first = clock.first_tick() if clock else 1
+        # next upper-step boundary; with one, from 1 (amod_client.ticks).
+        timeline = clock.run(clock.first_tick()) if clock else Timeline.of_run(city.timing)
         started = time.monotonic()
         for n in range(1, ticks + 1):
-            seq = first + n - 1
+            seq = timeline.nth(n)
             now_s = (n - 1) * tick_s
             if n > 1:
                 fleet.advance(now_s, tick_s, city.timing["t_m_s"])
             if clock:
                 clock.wait(seq)
-                step = clock.upper_step(seq)
-            else:
-                step = (seq - 1) // per_upper if seq > 1 and (seq - 1) % per_upper == 0 else 0
+            step = timeline.upper_step_ended(seq)
             warmup = now_s < args.warmup_steps * upper_s
             tick = bus.tick(seq, now_s, step, seed=args.seed, lockstep=not clock, warmup=warmup,
                             last=n == ticks)

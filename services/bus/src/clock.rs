@@ -10,6 +10,7 @@
 
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
+use amod_proto::ticks::{TickRule, TickRuleError, Timeline};
 use amod_proto::v1::Tick;
 
 use crate::{BusError, Received, Rejections, Session, Subscription};
@@ -17,29 +18,19 @@ use crate::{BusError, Received, Rejections, Session, Subscription};
 /// Why a wall clock cannot be made.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ClockError {
-    /// A period or the speed is not a positive finite number.
-    #[error("{what} must be a positive number (got {value})")]
-    NotPositive {
-        /// The quantity refused.
-        what: &'static str,
-        /// The value it was given.
-        value: f64,
-    },
-    /// T_u is not a whole number of T_l.
-    #[error("the upper step ({upper_s} s) must be a whole number of ticks ({tick_s} s)")]
-    NotWhole {
-        /// T_l, seconds.
-        tick_s: f64,
-        /// T_u, seconds.
-        upper_s: f64,
-    },
+    /// The speed is not a positive finite number.
+    #[error("the clock speed must be a positive number (got {0})")]
+    BadSpeed(f64),
+    /// T_l and T_u make no tick rule.
+    #[error(transparent)]
+    Rule(#[from] TickRuleError),
 }
 
 /// Ticks every `T_l` of virtual time, aligned to the Unix epoch.
 #[derive(Debug, Clone, PartialEq)]
 pub struct WallClock {
     tick_s: f64,
-    ticks_per_upper: u64,
+    timeline: Timeline,
     speed: f64,
     seed: u64,
     /// The last tick returned by [`WallClock::next`].
@@ -51,31 +42,22 @@ impl WallClock {
     /// (T_u), running `speed` virtual seconds per wall second (1 for a real
     /// fleet); its ticks carry `seed` as the run's seed.
     pub fn new(tick_s: f64, upper_s: f64, speed: f64, seed: u64) -> Result<Self, ClockError> {
-        for (what, value) in [
-            ("the tick period", tick_s),
-            ("the upper step", upper_s),
-            ("the clock speed", speed),
-        ] {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(ClockError::NotPositive { what, value });
-            }
-        }
-        let ratio = upper_s / tick_s;
-        if (ratio - ratio.round()).abs() > 1e-9 || ratio.round() < 1.0 {
-            return Err(ClockError::NotWhole { tick_s, upper_s });
+        let rule = TickRule::from_periods(tick_s, upper_s)?;
+        if !(speed.is_finite() && speed > 0.0) {
+            return Err(ClockError::BadSpeed(speed));
         }
         Ok(Self {
             tick_s,
-            ticks_per_upper: ratio.round() as u64,
+            timeline: Timeline::wall(rule),
             speed,
             seed,
             last: 0,
         })
     }
 
-    /// Ticks per upper step.
-    pub fn ticks_per_upper(&self) -> u64 {
-        self.ticks_per_upper
+    /// The tick rule it follows.
+    pub fn rule(&self) -> TickRule {
+        self.timeline.rule()
     }
 
     /// The last tick due at or before `unix_s` (seconds since the epoch).
@@ -94,22 +76,19 @@ impl WallClock {
         seq as f64 * self.tick_s / self.speed
     }
 
-    /// The tick `seq`: lower layer due; an upper step ends at every
-    /// `T_u / T_l`-th tick (step `seq / (T_u / T_l)`); never lockstep, never
-    /// a warm-up, never the last. It is not on the wire, so it carries no
-    /// epoch: the fleet's snapshots carry the run's.
+    /// The tick `seq`: lower layer due; an upper step ends where the tick
+    /// rule says ([`Timeline::wall`]: at every `T_u / T_l`-th tick, step
+    /// `seq / (T_u / T_l)`); never lockstep, never a warm-up, never the
+    /// last. It is not on the wire, so it carries no epoch: the fleet's
+    /// snapshots carry the run's.
     pub fn tick(&self, seq: u64) -> Tick {
-        let upper_due = seq.is_multiple_of(self.ticks_per_upper);
+        let upper_step = self.timeline.upper_step_ended(seq);
         Tick {
             seq,
             sim_time_ms: (seq as f64 * self.tick_s * 1000.0).round() as u64,
             lower_due: true,
-            upper_due,
-            upper_step: if upper_due {
-                seq / self.ticks_per_upper
-            } else {
-                0
-            },
+            upper_due: upper_step.is_some(),
+            upper_step: upper_step.unwrap_or(0),
             run_seed: self.seed,
             lockstep: false,
             warmup: false,
@@ -273,10 +252,10 @@ mod tests {
         assert!(WallClock::new(30.0, f64::NAN, 1.0, 1).is_err());
         assert_eq!(
             WallClock::new(30.0, 100.0, 1.0, 1),
-            Err(ClockError::NotWhole {
+            Err(ClockError::Rule(TickRuleError::NotWhole {
                 tick_s: 30.0,
                 upper_s: 100.0
-            })
+            }))
         );
     }
 

@@ -98,6 +98,11 @@ impl Presence {
         self.kept.retain(|change| !change.alive);
     }
 
+    /// Changes received and not yet given out.
+    pub fn queued(&self) -> usize {
+        self.kept.len() + self.changes.len()
+    }
+
     /// Changes dropped because they were not drained in time.
     pub fn dropped(&self) -> u64 {
         self.dropped.load(std::sync::atomic::Ordering::Relaxed)

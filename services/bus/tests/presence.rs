@@ -108,8 +108,15 @@ async fn forgetting_arrivals_keeps_departures() {
         let change = next(&mut witness).await;
         assert!(change.is_some(), "the witness saw no more");
     }
-    // A query's round trip behind them: both are in the watch's queue too.
-    let _ = amod_bus::alive_now(&second, &pattern).await;
+    // The watch's callback may run after the witness's: wait until its
+    // queue holds the three (token 0 from history, 1 arriving, 0 going).
+    let queued = tokio::time::timeout(Duration::from_secs(5), async {
+        while watch.queued() < 3 {
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+    })
+    .await;
+    assert!(queued.is_ok(), "the watch saw {} changes", watch.queued());
     watch.forget_arrivals();
     let kept: Vec<_> = std::iter::from_fn(|| watch.try_recv()).collect();
     assert_eq!(

@@ -8,6 +8,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use amod_proto::ticks::TickRule;
 use serde::{Deserialize, Serialize};
 
 /// The paper's regional origin shares Φ^O.
@@ -419,6 +420,19 @@ impl Scenario {
     /// that forecasts and the last plans see real demand.
     pub fn horizon_s(&self) -> f64 {
         self.time.warmup_s + self.time.window_s + self.upper.horizon as f64 * self.upper.step_s
+    }
+
+    /// The tick rule of its `T_l` and `T_u` (docs/protocol.md, "Ticks");
+    /// a validated scenario makes T_u a whole number of T_l.
+    pub fn tick_rule(&self) -> TickRule {
+        // An unvalidated scenario (built in code) with bad periods gets
+        // the default rule rather than a panic.
+        TickRule::from_periods(self.lower.step_s, self.upper.step_s).unwrap_or_default()
+    }
+
+    /// Ticks of the warm-up (a whole number: see the validation).
+    pub fn warmup_ticks(&self) -> u64 {
+        TickRule::ticks_in(self.time.warmup_s, self.lower.step_s)
     }
 
     /// The evaluation window `[start, end)`, seconds since the start of the run.

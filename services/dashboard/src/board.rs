@@ -10,6 +10,7 @@ use std::sync::Arc;
 
 use amod_bus::Rejections;
 use amod_city::City;
+use amod_proto::ticks::Timeline;
 use amod_proto::v1::{
     self, RegionReport, RegionVehicles, RejectionCounts, RequestEventKind, RequestEvents,
     TargetBatch, Tick, TransferPlan, VehicleStatus,
@@ -169,13 +170,10 @@ impl Board {
         self.version
     }
 
-    /// The upper step tick `seq` lies in (docs/protocol.md, the tick rule).
+    /// The upper step tick `seq` of the fleet's clock lies in
+    /// (`amod_proto::ticks`: a tick ending step m begins step m + 1).
     fn upper_step_of(&self, seq: u64) -> u64 {
-        let scenario = &self.city.scenario;
-        let per_step = (scenario.upper.step_s / scenario.lower.step_s)
-            .round()
-            .max(1.0) as u64;
-        seq.saturating_sub(1) / per_step + 1
+        Timeline::run(self.city.scenario.tick_rule(), 0).upper_step_at(seq)
     }
 
     fn regions(&self) -> usize {

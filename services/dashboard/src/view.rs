@@ -65,7 +65,7 @@ impl CityView {
                 .map(|c| (c[0] as f32, c[1] as f32))
                 .collect(),
             seconds_per_tick: scenario.lower.step_s,
-            ticks_per_upper_step: (scenario.upper.step_s / scenario.lower.step_s).round() as u64,
+            ticks_per_upper_step: scenario.tick_rule().ticks_per_upper(),
         }
     }
 }

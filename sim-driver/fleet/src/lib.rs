@@ -88,7 +88,6 @@ pub async fn run(
     bus.forget_arrivals();
     let city = sim.city().clone();
     let scenario = &city.scenario;
-    let ticks_per_upper = (scenario.upper.step_s / scenario.lower.step_s).round() as u64;
     // Without a clock of its own on the wire, the fleet numbers its ticks
     // like the nodes' wall clocks: it starts at an upper-step boundary of
     // theirs, and its tick seq is that clock's.
@@ -103,7 +102,7 @@ pub async fn run(
     }
     let numbering = match &wall_clock {
         Some(clock) => Numbering::of_wall_clock(clock, epoch, &mut shutdown).await?,
-        None => Numbering::own(ticks_per_upper, epoch),
+        None => Numbering::own(scenario.tick_rule(), epoch),
     };
     let mut fleet = FleetLoop {
         tick_s: scenario.lower.step_s,
@@ -112,7 +111,7 @@ pub async fn run(
         config,
         bus,
         stats: FleetStats {
-            upper_step_offset: numbering.upper_base,
+            upper_step_offset: numbering.upper_base(),
             ..FleetStats::default()
         },
         numbering,
@@ -305,7 +304,8 @@ impl FleetLoop<'_> {
         // monotonic one, so that the two never drift apart).
         let due = match &self.wall_clock {
             Some(clock) => {
-                let wait = clock.due_unix_s(self.numbering.base + n + 1) - amod_bus::unix_now_s();
+                let wait =
+                    clock.due_unix_s(self.numbering.timeline.nth(n + 1)) - amod_bus::unix_now_s();
                 Instant::now() + Duration::from_secs_f64(wait.max(0.0))
             }
             None => {

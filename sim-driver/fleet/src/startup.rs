@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 use amod_bus::{Session, Shutdown, WallClock};
 use amod_proto::Keys;
 use amod_proto::keys::Role;
+use amod_proto::ticks::{TickRule, Timeline};
 use amod_proto::v1;
 
 use crate::wire::millis;
@@ -131,27 +132,23 @@ pub(crate) async fn wait_for_nodes(
     }
 }
 
-/// How the fleet numbers its ticks: the `n`-th tick of the run (from 1) is
-/// `base + n`; upper steps end every `ticks_per_upper` ticks after the first.
+/// How the fleet numbers its ticks: the tick rule's timeline of the run
+/// ([`Timeline`], docs/protocol.md "Ticks") and the run's epoch.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Numbering {
-    /// The wire number of the tick before the first.
-    pub base: u64,
-    /// T_u / T_l.
-    pub ticks_per_upper: u64,
-    /// The wire number of the run's upper step 0.
-    pub upper_base: u64,
+    /// The run's ticks.
+    pub timeline: Timeline,
     /// The run's epoch, on every tick.
     pub epoch: u64,
 }
 
 impl Numbering {
     /// The fleet's own numbering (with its clock on the wire): from 1.
-    pub fn own(ticks_per_upper: u64, epoch: u64) -> Self {
+    pub fn own(rule: TickRule, epoch: u64) -> Self {
+        // The fleet decides the warm-up from simulated time (the same
+        // ticks: `Timeline::is_warmup`); the timeline need not know it.
         Self {
-            base: 0,
-            ticks_per_upper,
-            upper_base: 0,
+            timeline: Timeline::run(rule, 0),
             epoch,
         }
     }
@@ -163,7 +160,7 @@ impl Numbering {
         epoch: u64,
         shutdown: &mut Shutdown,
     ) -> Result<Self, FleetError> {
-        let per_upper = clock.ticks_per_upper();
+        let per_upper = clock.rule().ticks_per_upper();
         let now = clock.seq_at(amod_bus::unix_now_s());
         let start = (now / per_upper + 1) * per_upper;
         let wait = clock.due_unix_s(start) - amod_bus::unix_now_s();
@@ -173,13 +170,16 @@ impl Numbering {
                 _ = shutdown.wait() => return Err(FleetError::Interrupted { sim_time_s: 0.0 }),
             }
         }
-        // The start is a multiple of T_u / T_l: its upper step is whole.
         Ok(Self {
-            base: start - 1,
-            ticks_per_upper: per_upper,
-            upper_base: start / per_upper,
+            timeline: Timeline::starting_at(clock.rule(), start),
             epoch,
         })
+    }
+
+    /// The wire number of the run's upper step 0 (the step its first tick
+    /// begins, less one).
+    pub fn upper_base(&self) -> u64 {
+        self.timeline.upper_step_at(self.timeline.first_seq()) - 1
     }
 
     /// The `n`-th tick of the run (from 1), at simulated time `sim_time_s`;
@@ -192,18 +192,14 @@ impl Numbering {
         warmup: bool,
         last: bool,
     ) -> v1::Tick {
-        let k = n - 1;
-        let upper_due = k > 0 && k.is_multiple_of(self.ticks_per_upper);
+        let seq = self.timeline.nth(n);
+        let upper_step = self.timeline.upper_step_ended(seq);
         v1::Tick {
-            seq: self.base + n,
+            seq,
             sim_time_ms: millis(sim_time_s),
             lower_due: true,
-            upper_due,
-            upper_step: if upper_due {
-                k / self.ticks_per_upper + self.upper_base
-            } else {
-                0
-            },
+            upper_due: upper_step.is_some(),
+            upper_step: upper_step.unwrap_or(0),
             run_seed: config.seed,
             lockstep: matches!(config.mode, crate::ClockMode::Lockstep { .. }),
             warmup,

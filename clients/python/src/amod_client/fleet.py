@@ -14,6 +14,7 @@ import zenoh
 
 from amod.v1 import clock_pb2, control_pb2, fleet_pb2
 from amod_client.keys import Keys
+from amod_client.ticks import Timeline
 from amod_client.wire import RefusedSample, decode_checked, tagged_put
 
 
@@ -31,14 +32,14 @@ def session_config(listen: str | None = None, connect: str | None = None) -> zen
 class WallClock:
     """The tick numbering of a fleet without a clock, as the nodes' own
     clocks count (``--own-clock --clock-speed X``; ``amod_bus::WallClock``):
-    tick ``s`` is due at Unix time ``s * T_l / X``, and an upper step ends at
-    every ``T_u / T_l``-th tick (``upper_step = s / (T_u / T_l)``)."""
+    tick ``s`` is due at Unix time ``s * T_l / X``; upper steps end where the
+    tick rule says (``amod_client.ticks``), ``T_u / T_l`` from timing.json."""
 
-    def __init__(self, tick_s: float, upper_s: float, speed: float = 1.0):
+    def __init__(self, timing: dict, speed: float = 1.0):
         if not speed > 0:
             raise ValueError("the clock speed must be positive")
-        self.tick_s, self.speed = tick_s, speed
-        self.per_upper = round(upper_s / tick_s)
+        self.tick_s, self.speed = timing["t_l_s"], speed
+        self.per_upper = timing["ticks"]["ticks_per_upper_step"]
 
     def due_at(self, seq: int) -> float:
         """When tick ``seq`` is due, Unix seconds."""
@@ -51,9 +52,9 @@ class WallClock:
         seq = int(now_s * self.speed / self.tick_s) + 1
         return -(-seq // self.per_upper) * self.per_upper
 
-    def upper_step(self, seq: int) -> int:
-        """The upper step tick ``seq`` ends, 0 when none."""
-        return seq // self.per_upper if seq % self.per_upper == 0 else 0
+    def run(self, first_seq: int) -> Timeline:
+        """The timeline of a run starting at tick ``first_seq``."""
+        return Timeline.starting_at(self.per_upper, first_seq)
 
     def wait(self, seq: int) -> None:
         """Sleeps until tick ``seq`` is due (at once if it is)."""

@@ -19,6 +19,7 @@ import time
 from amod.v1 import common_pb2, control_pb2, fleet_pb2
 from amod_client.city import City
 from amod_client.fleet import FleetBus
+from amod_client.ticks import Timeline
 from amod_sumo.matching import Available, Pool, Reach, Request
 from amod_sumo.replay import oracle_counts
 from amod_sumo.sumo_fleet import SumoFleet
@@ -96,7 +97,7 @@ class Bridge:
         self.tick_s, self.window = timing["t_l_s"], window
         self.upper_s, self.horizon = timing["t_u_s"], timing["n"]
         self.warmup_ticks = warmup_ticks
-        self.per_upper = round(timing["t_u_s"] / self.tick_s)
+        self.timeline = Timeline.of_run(timing)
         self.max_wait_s = timing["t_w_s"]
         self.pool = Pool(Reach(city, timing["t_w_s"]), timing["t_m_s"], timing["t_w_s"], sumo.step_s)
         self.vehicles = [Vehicle(i + 1) for i in range(len(fleet))]
@@ -324,7 +325,7 @@ class Bridge:
     def tick(self, seq: int, seed: int, lockstep: bool, last: bool, regions: list[int],
              timeout_s: float) -> bool:
         now = self.now_s()
-        step = (seq - 1) // self.per_upper if seq > 1 and (seq - 1) % self.per_upper == 0 else 0
+        step = self.timeline.upper_step_ended(seq)
         began = time.perf_counter()
         snapshots = self.snapshots(seq, self.bus.epoch)
         positioned = time.perf_counter()

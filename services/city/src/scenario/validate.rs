@@ -196,8 +196,8 @@ impl Scenario {
                 ),
             ));
         }
-        let ratio = u.step_s / self.lower.step_s;
-        if (ratio - ratio.round()).abs() > 1e-9 {
+        // The tick rule's own check (positive steps were checked above).
+        if amod_proto::ticks::TickRule::from_periods(self.lower.step_s, u.step_s).is_err() {
             return Err(invalid(
                 "upper.step_s",
                 format!(
