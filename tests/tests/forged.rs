@@ -153,7 +153,12 @@ async fn forged_messages_change_nothing_and_every_one_is_reported() {
     let _ = fleet_session.close().await;
     let _ = std::fs::remove_file(scenario_path);
     let (clean, attacked) = (&reports[0], &reports[1]);
-    assert!(clean.rejections.is_empty(), "{:?}", clean.rejections);
+    // Every node told its counts at the last tick, none of them refused.
+    assert!(
+        clean.rejections.values().all(|counts| counts.is_empty()),
+        "{:?}",
+        clean.rejections
+    );
     assert_eq!(
         outcome(clean),
         outcome(attacked),

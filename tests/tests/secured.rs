@@ -243,7 +243,12 @@ async fn the_router_refuses_strangers_and_drops_other_roles_messages() {
         "the intruder changed the run"
     );
     // Dropped by the router: nobody even saw them.
-    assert!(attacked.rejections.is_empty(), "{:?}", attacked.rejections);
+    // Every node told its counts at the last tick, none of them refused.
+    assert!(
+        attacked.rejections.values().all(|counts| counts.is_empty()),
+        "{:?}",
+        attacked.rejections
+    );
 }
 
 /// A run on the deployment whose router is killed once the simulation is

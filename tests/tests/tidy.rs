@@ -194,3 +194,75 @@ fn the_tests_run_only_workspace_binaries() {
 fn join(names: &BTreeSet<String>) -> String {
     names.iter().cloned().collect::<Vec<_>>().join(", ")
 }
+
+/// The names of the packages `manifest` depends on in `section`.
+fn dependencies(manifest: &toml::Table, section: &str) -> BTreeSet<String> {
+    manifest
+        .get(section)
+        .and_then(toml::Value::as_table)
+        .map(|deps| deps.keys().cloned().collect())
+        .unwrap_or_default()
+}
+
+/// **The transport knows no city** (docs/architecture.md): `amod-bus`
+/// depends on `amod-city` in no section, not even for its tests (at
+/// e70069a it did, for `node_main` and the snapshot checks).
+#[test]
+fn the_bus_knows_no_city() {
+    let (_, _, bus) = packages()
+        .into_iter()
+        .find(|(member, _, _)| member == "services/bus")
+        .unwrap_or_else(|| panic!("no amod-bus in the workspace"));
+    for section in ["dependencies", "dev-dependencies", "build-dependencies"] {
+        let deps = dependencies(&bus, section);
+        assert!(
+            !deps.contains("amod-city"),
+            "amod-bus's [{section}] names amod-city: {}",
+            join(&deps)
+        );
+    }
+}
+
+/// **Admission is written once**, in `amod_bus::Inbox`: no node crate
+/// admits messages to a run itself (at e70069a four of them pasted it as
+/// `macro_rules! admit`).
+#[test]
+fn no_node_admits_messages_itself() {
+    for (name, dir, _) in packages() {
+        if name == "services/bus" {
+            continue;
+        }
+        for file in rust_files(&dir.join("src")) {
+            let text = std::fs::read_to_string(&file).unwrap_or_default();
+            for needle in [
+                "macro_rules! admit",
+                "runs.take(",
+                "runs.admit(",
+                "clock.refuses(",
+            ] {
+                assert!(
+                    !text.contains(needle),
+                    "{} ({name}) admits messages itself (`{needle}`): use amod_bus::Inbox",
+                    file.display()
+                );
+            }
+        }
+    }
+}
+
+/// The `.rs` files under `dir`, recursively.
+fn rust_files(dir: &Path) -> Vec<std::path::PathBuf> {
+    let mut found = Vec::new();
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return found;
+    };
+    for entry in entries.flatten() {
+        let path = entry.path();
+        if path.is_dir() {
+            found.extend(rust_files(&path));
+        } else if path.extension().is_some_and(|e| e == "rs") {
+            found.push(path);
+        }
+    }
+    found
+}

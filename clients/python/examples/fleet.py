@@ -164,17 +164,28 @@ class Fleet:
         return True
 
 
+
+class DefaultsShown(argparse.ArgumentDefaultsHelpFormatter):
+    """``--help`` with each option's default, where it has one."""
+
+    def _get_help_string(self, action):
+        if action.default in (None, False, argparse.SUPPRESS):
+            return action.help
+        return super()._get_help_string(action)
+
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                     formatter_class=DefaultsShown)
     parser.add_argument("--city", required=True, help="directory of amod-sim network --export")
     parser.add_argument("--fleet", default="default", help="deployment name (keys under amod/<FLEET>/)")
     parser.add_argument("--listen", default="tcp/127.0.0.1:7447", help="Zenoh endpoint the nodes connect to")
     parser.add_argument("--connect", help="connect to this endpoint instead (a router)")
-    parser.add_argument("--vehicles", type=int, default=100)
-    parser.add_argument("--requests-per-hour", type=float, default=300.0)
+    parser.add_argument("--vehicles", type=int, default=100, help="fleet size")
+    parser.add_argument("--requests-per-hour", type=float, default=300.0,
+                        help="passenger requests issued per hour (Poisson)")
     parser.add_argument("--reach-km", type=float, default=2.0, help="farthest pickup, straight line")
     parser.add_argument("--hours", type=float, default=1.0, help="simulated hours")
-    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--seed", type=int, default=1, help="seed of the fleet, the requests and the run")
     parser.add_argument("--warmup-steps", type=int, default=0,
                         help="upper steps marked Tick.warmup (the data-collection policy)")
     parser.add_argument("--answer-timeout", type=float, default=30.0, help="lockstep wait per tick, s")

@@ -39,7 +39,27 @@ def two_region_scenario(path: pathlib.Path) -> None:
     path.write_text(text + "\n[upper]\nt_ini = 2\nhorizon = 1\n")
 
 
-@unittest.skipUnless(BIN, "SKIPPED: set AMOD_BIN to the directory of amod-sim, amod-coverage and amod-deepc")
+NEEDED = ("amod-sim", "amod-coverage", "amod-deepc")
+
+
+def missing_binaries() -> str | None:
+    """Why the tests cannot run here (no AMOD_BIN, or binaries not built),
+    or None. With AMOD_REQUIRE_ALL set (CI), that is a failure instead."""
+    if not BIN:
+        return f"set AMOD_BIN to the directory of {', '.join(NEEDED)}"
+    absent = [name for name in NEEDED if not (pathlib.Path(BIN) / name).is_file()]
+    if absent:
+        return (f"{', '.join(absent)} not in AMOD_BIN={BIN} "
+                "(built by `cargo test --workspace`)")
+    return None
+
+
+MISSING = missing_binaries()
+if MISSING and os.environ.get("AMOD_REQUIRE_ALL"):
+    raise RuntimeError(f"AMOD_REQUIRE_ALL is set, yet {MISSING}")
+
+
+@unittest.skipIf(MISSING, f"SKIPPED: {MISSING}")
 class AgainstTheNodes(unittest.TestCase):
     def setUp(self):
         self.dir = pathlib.Path(tempfile.mkdtemp(prefix="amod-py-"))

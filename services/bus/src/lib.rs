@@ -15,7 +15,6 @@ pub use zenoh::Session;
 mod assembler;
 mod clock;
 mod inbox;
-mod node;
 mod presence;
 mod report_rejections;
 mod run_end;
@@ -25,10 +24,6 @@ pub use clock::{
     Clock, ClockArgs, ClockError, MAX_LAG_TICKS, MAX_SKEW_TICKS, OFF_CLOCK, WallClock, unix_now_s,
 };
 pub use inbox::{Admitted, Inbox, NewRun, Stamped, Verdict, verdict};
-pub use node::{
-    NodeArgs, NodeContext, NodeSetup, VEHICLE_ELSEWHERE, VEHICLE_ID_TWICE, VEHICLE_ID_UNKNOWN,
-    drop_misfiled_vehicles, node_main, on_known_nodes,
-};
 pub use presence::{Presence, PresenceChange, alive_now, declare_alive, wait_alive};
 pub use report_rejections::{REPORT_EVERY, RejectionReporter};
 pub use run_end::Runs;
@@ -467,8 +462,17 @@ pub fn short_reason(error: &ValidationError) -> &'static str {
 // ---------------------------------------------------------------------------
 // Process entry
 
+/// The log filter of every binary when `RUST_LOG` is not set: warnings,
+/// except Zenoh's "Scouting delay elapsed before start conditions are
+/// met", which it prints whenever a `--connect` endpoint does not answer
+/// within the scouting delay — a node started before its fleet or router,
+/// the usual order. It is no failure (Zenoh keeps trying in the
+/// background, docs/protocol.md), and a user reading it took it for one;
+/// `RUST_LOG=warn` shows it again.
+pub const DEFAULT_LOG_FILTER: &str = "warn,zenoh::net::runtime::orchestrator=error";
+
 /// The body of every binary's `main`: logs to stderr (`RUST_LOG`, default
-/// `warn`), runs `body` on a multi-threaded runtime, and reports an error
+/// [`DEFAULT_LOG_FILTER`]), runs `body` on a multi-threaded runtime, and reports an error
 /// itself (`error: …` with its causes, no backtrace) with the exit code
 /// `exit_code` gives it (1 is the usual).
 pub fn process_main<F, E>(body: F, exit_code: impl Fn(&E) -> u8) -> std::process::ExitCode
@@ -480,7 +484,7 @@ where
         .with_writer(std::io::stderr)
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(DEFAULT_LOG_FILTER)),
         )
         .init();
     let runtime = match tokio::runtime::Builder::new_multi_thread()

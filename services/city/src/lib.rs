@@ -14,6 +14,7 @@ pub mod paths;
 pub mod regions;
 pub mod rng;
 pub mod scenario;
+pub mod snapshot_checks;
 
 pub use city::{City, CityError, LoadTimings};
 pub use network::{Network, SpeedModel};

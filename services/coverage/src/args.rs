@@ -1,6 +1,6 @@
 //! The flags of the `amod-coverage` binary.
 
-use amod_bus::{NodeArgs, NodeSetup};
+use amod_node::{NodeArgs, NodeSetup};
 
 use crate::NodeConfig;
 

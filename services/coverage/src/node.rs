@@ -212,7 +212,8 @@ impl RegionNode {
             self.reject(format!("region/{}/vehicles: {reason}", self.config.region));
             return Vec::new();
         }
-        for reason in amod_bus::drop_misfiled_vehicles(&self.city, &mut snapshot) {
+        for reason in amod_city::snapshot_checks::drop_misfiled_vehicles(&self.city, &mut snapshot)
+        {
             self.reject(format!("region/{}/vehicles: {reason}", self.config.region));
         }
         if self.retired {
@@ -487,7 +488,7 @@ impl RegionNode {
         if snapshot.region != self.config.region {
             return Err("snapshot of another region");
         }
-        if !amod_bus::on_known_nodes(&self.city, &snapshot.vehicles) {
+        if !amod_city::snapshot_checks::on_known_nodes(&self.city, &snapshot.vehicles) {
             return Err("unknown node");
         }
         Ok(())

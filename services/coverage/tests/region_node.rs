@@ -385,7 +385,19 @@ fn misfiled_vehicles_are_refused_counted_and_never_reported() {
     );
     let counts = rejections.snapshot();
     let count = |reason: &str| counts.get(&format!("region/0/vehicles: {reason}")).copied();
-    assert_eq!(count(amod_bus::VEHICLE_ELSEWHERE), Some(1), "{counts:?}");
-    assert_eq!(count(amod_bus::VEHICLE_ID_UNKNOWN), Some(1), "{counts:?}");
-    assert_eq!(count(amod_bus::VEHICLE_ID_TWICE), Some(2), "{counts:?}");
+    assert_eq!(
+        count(amod_city::snapshot_checks::VEHICLE_ELSEWHERE),
+        Some(1),
+        "{counts:?}"
+    );
+    assert_eq!(
+        count(amod_city::snapshot_checks::VEHICLE_ID_UNKNOWN),
+        Some(1),
+        "{counts:?}"
+    );
+    assert_eq!(
+        count(amod_city::snapshot_checks::VEHICLE_ID_TWICE),
+        Some(2),
+        "{counts:?}"
+    );
 }

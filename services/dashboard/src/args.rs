@@ -2,7 +2,7 @@
 
 use std::net::SocketAddr;
 
-use amod_bus::{NodeArgs, NodeSetup};
+use amod_node::{NodeArgs, NodeSetup};
 
 use crate::DashboardConfig;
 

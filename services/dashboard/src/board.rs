@@ -204,10 +204,11 @@ impl Board {
         if key_region != Some(snapshot.region) {
             return self.reject(format!("{part}: {REGION_MISMATCH}"));
         }
-        if !amod_bus::on_known_nodes(&self.city, &snapshot.vehicles) {
+        if !amod_city::snapshot_checks::on_known_nodes(&self.city, &snapshot.vehicles) {
             return self.reject(format!("{part}: {UNKNOWN_NODE}"));
         }
-        for reason in amod_bus::drop_misfiled_vehicles(&self.city, &mut snapshot) {
+        for reason in amod_city::snapshot_checks::drop_misfiled_vehicles(&self.city, &mut snapshot)
+        {
             self.rejections.count(format!("{part}: {reason}"));
         }
         let tick = snapshot.tick_seq;

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use amod_bus::{NodeArgs, NodeSetup};
+use amod_node::{NodeArgs, NodeSetup};
 use anyhow::Context;
 
 use crate::data::CollectedData;

@@ -4,7 +4,7 @@ use clap::Parser;
 
 fn main() -> std::process::ExitCode {
     let args = amod_deepc::Args::parse();
-    amod_bus::node_main(
+    amod_node::node_main(
         args.node.clone(),
         |setup| args.config(setup),
         |config, node| async move {

@@ -128,3 +128,32 @@ fn a_resumed_planner_ignores_the_steps_it_already_took() {
         [6]
     );
 }
+
+/// docs/deepc.md: the first step of a run has no plan and is recorded as
+/// step 1 with `u = diag(e)`, `e` its end counts; the next step records
+/// the plan made at the end of step 1 and the `e` it was formed from.
+#[test]
+fn the_first_step_is_recorded_with_everybody_staying() {
+    let mut planner = Planner::new(config(), Window::default(), Rejections::default());
+    let mut plan = Vec::new();
+    for step in 1..=2 {
+        planner.on_tick(&tick(step, true));
+        for region in 0..R as u32 {
+            let actions = planner.on_report(Some(region), report(step, region));
+            plan.extend(plans(&actions).into_iter().cloned());
+        }
+    }
+    let steps = &planner.recorded().steps;
+    assert_eq!(steps.iter().map(|s| s.step).collect::<Vec<_>>(), [1, 2]);
+    let e: Vec<f64> = (0..R).map(|i| (10 + i) as f64).collect();
+    assert_eq!(steps[0].e, e);
+    let diagonal: Vec<f64> = (0..R * R)
+        .map(|k| if k / R == k % R { e[k / R] } else { 0.0 })
+        .collect();
+    assert_eq!(steps[0].u, diagonal, "nobody was sent anywhere");
+    assert_eq!(
+        steps[1].u, plan[0].optimum,
+        "step 2 records the plan for it"
+    );
+    assert_eq!(steps[1].e, e, "formed from the counts at the end of step 1");
+}

@@ -143,7 +143,8 @@ impl LpNode {
             self.reject(format!("region/*/vehicles: {reason}"));
             return Vec::new();
         }
-        for reason in amod_bus::drop_misfiled_vehicles(&self.city, &mut snapshot) {
+        for reason in amod_city::snapshot_checks::drop_misfiled_vehicles(&self.city, &mut snapshot)
+        {
             self.reject(format!("region/*/vehicles: {reason}"));
         }
         let regions = self.regions;
@@ -178,7 +179,7 @@ impl LpNode {
         if key_region != Some(s.region) || s.region as usize >= self.regions {
             return Err("unknown region or key mismatch");
         }
-        if !amod_bus::on_known_nodes(&self.city, &s.vehicles) {
+        if !amod_city::snapshot_checks::on_known_nodes(&self.city, &s.vehicles) {
             return Err("unknown node");
         }
         Ok(())
