@@ -106,3 +106,113 @@ fn the_exported_timing_gives_the_golden_excerpt() {
         );
     }
 }
+
+/// A two-way line of nodes 0 – 1 – … whose edges take `edge_times_s`
+/// exactly (the edges' own travel times), as one region.
+fn line_city(edge_times_s: &[f64]) -> std::sync::Arc<amod_city::City> {
+    use amod_city::geo::LonLat;
+    use amod_city::graphml::{RawEdge, RawGraph, RawNode};
+    use amod_city::network::{Network, SpeedModel};
+    let nodes = (0..=edge_times_s.len())
+        .map(|i| RawNode {
+            osm_id: 1000 + i as u64,
+            pos: LonLat {
+                lon: 114.0 + 0.001 * i as f64,
+                lat: 22.5,
+            },
+        })
+        .collect();
+    let mut edges = Vec::new();
+    for (i, &t) in edge_times_s.iter().enumerate() {
+        for (from, to) in [(i, i + 1), (i + 1, i)] {
+            edges.push(RawEdge {
+                from,
+                to,
+                length_m: t * 10.0,
+                highway: vec![],
+                travel_time_s: Some(t),
+            });
+        }
+    }
+    let raw = RawGraph { nodes, edges };
+    let (network, cleaning) =
+        Network::from_raw(&raw, &SpeedModel::uniform(36.0)).unwrap_or_else(|e| panic!("{e}"));
+    let mut scenario = Scenario::default();
+    scenario.regions.count = 1;
+    scenario.regions.phi_o = vec![1.0];
+    scenario.regions.phi_d = vec![1.0];
+    amod_city::City::from_network(&scenario, network, cleaning, None, None)
+        .map(std::sync::Arc::new)
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn numbers(value: &Value) -> Vec<f64> {
+    value
+        .as_array()
+        .map(|list| list.iter().filter_map(Value::as_f64).collect())
+        .unwrap_or_default()
+}
+
+#[test]
+fn the_simulator_matches_the_golden_pools() {
+    use amod_sim_core::{RequestEventKind, SimParams, Simulator};
+    let file = golden("matching.json");
+    let params = SimParams {
+        step_s: number(&file, "step_s"),
+        pool_s: number(&file, "pool_s"),
+        max_wait_s: number(&file, "max_wait_s"),
+        window: (0.0, 10_000.0),
+        sample_s: 60.0,
+    };
+    let now_s = number(&file, "now_s");
+    let cases = file["cases"].as_array().cloned().unwrap_or_default();
+    assert!(cases.len() >= 5, "the golden file holds its cases");
+    for case in &cases {
+        let name = &case["name"];
+        let city = line_city(&numbers(&case["edge_times_s"]));
+        let fleet: Vec<u32> = numbers(&case["vehicles"])
+            .iter()
+            .map(|&n| n as u32)
+            .collect();
+        let rows = case["requests"].as_array().cloned().unwrap_or_default();
+        let ids: Vec<u64> = rows.iter().map(|r| r[0].as_u64().unwrap_or(0)).collect();
+        let requests = rows
+            .iter()
+            .map(|r| amod_city::demand::Request {
+                id: r[0].as_u64().unwrap_or(0),
+                issue_s: r[1].as_f64().unwrap_or(f64::NAN),
+                origin: r[2].as_u64().unwrap_or(0) as u32,
+                destination: r[3].as_u64().unwrap_or(0) as u32,
+            })
+            .collect();
+        let mut sim = Simulator::new(city, params.clone(), requests, &fleet);
+        sim.advance_to(now_s);
+        let mut matched: Vec<(u64, u64)> = sim
+            .drain_events()
+            .iter()
+            .filter(|e| e.kind == RequestEventKind::Matched)
+            .map(|e| (ids[e.request], e.vehicle.unwrap_or(usize::MAX) as u64))
+            .collect();
+        matched.sort_unstable();
+        let expected: Vec<(u64, u64)> = case["matched"]
+            .as_array()
+            .cloned()
+            .unwrap_or_default()
+            .iter()
+            .map(|m| (m[0].as_u64().unwrap_or(0), m[1].as_u64().unwrap_or(0)))
+            .collect();
+        assert_eq!(matched, expected, "{name}");
+        let waiting: Vec<u64> = (0..ids.len())
+            .filter(|&r| {
+                let (matched, _, cancelled) = sim.request_outcome(r);
+                matched.is_none() && cancelled.is_none()
+            })
+            .map(|r| ids[r])
+            .collect();
+        let expected: Vec<u64> = numbers(&case["waiting"])
+            .iter()
+            .map(|&n| n as u64)
+            .collect();
+        assert_eq!(waiting, expected, "{name}: waiting");
+    }
+}

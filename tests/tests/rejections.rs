@@ -64,12 +64,16 @@ async fn a_node_s_refusals_are_in_the_run_s_report_by_role() {
         "{region0:?}"
     );
     assert!(region0.values().sum::<u64>() > 0);
-    // The other region nodes heard nothing wrong.
+    // The other nodes heard nothing wrong, and said so at the last tick.
+    for region in 1..city.partition.count() {
+        let counts = report.rejections.get(&format!("region/{region}"));
+        assert_eq!(counts, Some(&Default::default()), "{:?}", report.rejections);
+    }
     assert!(
         report
             .rejections
-            .keys()
-            .all(|role| role.starts_with("region/0")),
+            .iter()
+            .all(|(role, counts)| role == "region/0" || counts.is_empty()),
         "{:?}",
         report.rejections
     );

@@ -2,6 +2,8 @@
 small line city, and the reach against brute force."""
 
 import itertools
+import json
+import pathlib
 import types
 import unittest
 
@@ -87,3 +89,37 @@ class PoolTest(unittest.TestCase):
 
 if __name__ == "__main__":
     unittest.main()
+
+
+GOLDEN = pathlib.Path(__file__).resolve().parents[3] / "tests" / "golden" / "matching.json"
+
+
+def zero_based_line(times: list[float]) -> types.SimpleNamespace:
+    """Nodes 0..n on a line, both ways, edge i joining i and i+1."""
+    nodes = list(range(len(times) + 1))
+    out = {n: [] for n in nodes}
+    for i, t in enumerate(times):
+        out[i].append((i + 1, t))
+        out[i + 1].append((i, t))
+    return types.SimpleNamespace(nodes=nodes, out_edges=out)
+
+
+class GoldenPools(unittest.TestCase):
+    """The golden pools that ``cargo test`` runs the simulator on
+    (``tests/tests/golden.rs``): the same decisions, exactly."""
+
+    def test_every_golden_pool(self):
+        golden = json.loads(GOLDEN.read_text())
+        self.assertGreaterEqual(len(golden["cases"]), 5)
+        for case in golden["cases"]:
+            with self.subTest(case=case["name"]):
+                city = zero_based_line(case["edge_times_s"])
+                p = Pool(Reach(city, golden["max_wait_s"]), golden["pool_s"], golden["max_wait_s"],
+                         golden["step_s"])
+                for rid, issue_s, origin, destination in case["requests"]:
+                    p.add(Request(rid, issue_s, origin, destination))
+                available = [Available(i, node, 0.0) for i, node in enumerate(case["vehicles"])]
+                outcome = p.match(golden["now_s"], available)
+                matched = sorted([r.id, v, eta] for r, v, eta in outcome.matched)
+                self.assertEqual(matched, [list(m) for m in case["matched"]])
+                self.assertEqual([r.id for r in p.waiting], case["waiting"])

@@ -399,8 +399,49 @@ impl Planner {
         reports: &BTreeMap<u32, RegionReport>,
         warmup: bool,
     ) -> Vec<Action> {
-        let r = self.config.regions;
         let next = step.saturating_add(1);
+        let e = self.record_step(step, reports);
+        let mut notices = Vec::new();
+        let mut instance = None;
+        let (parts, solved) = match self.deepc_settings(warmup) {
+            None => (random_plan(self.seed, next, &e), false),
+            Some(settings) => {
+                let parts = self.solve(&settings, next, &e, &mut notices, &mut instance);
+                (parts, true)
+            }
+        };
+        if matches!(self.config.mode, PlannerMode::Random) {
+            // Random mode keeps no window.
+            self.window.past.clear();
+        }
+        self.warmup_at.retain(|&s, _| s > step);
+        // Forecasts for steps already planned can never be used.
+        self.forecasts.retain(|&s, _| s > next);
+        let plan = transfer_plan(next, self.config.regions, &parts, solved);
+        tracing::debug!(step = plan.step, status = ?parts.status, "plan made");
+        self.output.plans += 1;
+        self.output.log.push(PlanRecord {
+            step: next,
+            optimum: parts.u.clone(),
+            status: parts.status,
+            solve_us: parts.solve_us,
+        });
+        self.window.next_u = Some((parts.u, e));
+        self.forecast_given_up = None;
+        let mut actions: Vec<Action> = notices.into_iter().map(Action::Warn).collect();
+        actions.extend([
+            Action::Publish(plan),
+            Action::SaveWindow(self.window.clone()),
+        ]);
+        actions.extend(instance.map(Action::RecordInstance));
+        actions
+    }
+
+    /// Records step `step` from its reports (`u` what was planned for it,
+    /// or everybody staying without a plan: docs/deepc.md) and returns its
+    /// `e`, the empty vehicles at its end.
+    fn record_step(&mut self, step: u64, reports: &BTreeMap<u32, RegionReport>) -> Vec<f64> {
+        let r = self.config.regions;
         let window = &mut self.window;
         if window.last_step != 0 && step != window.last_step.saturating_add(1) {
             // A gap (steps that got no report at all, or a restart after
@@ -418,7 +459,6 @@ impl Planner {
             reports.values().map(|x| f(x) as f64).collect()
         };
         let e = column(|x| x.empty_vehicles);
-        // u_k: what was planned for this step; without a plan, everybody stayed.
         let (u, e_used) = window.next_u.take().unwrap_or_else(|| {
             let stay = (0..r * r)
                 .map(|k| if k / r == k % r { e[k / r] } else { 0.0 })
@@ -436,104 +476,102 @@ impl Planner {
         self.output.data.steps.push(recorded.clone());
         window.past.push(recorded);
         window.last_step = step;
-        let deepc = match &self.config.mode {
+        e
+    }
+
+    /// The DeePC settings the next plan is solved with (none: a random
+    /// plan, in random mode or during a warm-up); the past is cut to T_ini.
+    fn deepc_settings(&mut self, warmup: bool) -> Option<crate::DeepcSettings> {
+        match &self.config.mode {
             PlannerMode::Deepc(settings) => {
-                let excess = window.past.len().saturating_sub(settings.t_ini);
-                window.past.drain(..excess);
-                Some(settings).filter(|_| !warmup)
+                let excess = self.window.past.len().saturating_sub(settings.t_ini);
+                self.window.past.drain(..excess);
+                Some(settings.clone()).filter(|_| !warmup)
             }
             PlannerMode::Random => None,
-        };
-        let mut instance = None;
-        let mut notices = Vec::new();
-        // Whether u_next is a solver's answer (not θ · e of a random plan).
-        let solved = deepc.is_some();
-        let parts = match deepc {
-            None => random_plan(self.seed, next, &e),
-            Some(settings) => {
-                if window.past.len() < settings.t_ini {
-                    if !std::mem::replace(&mut self.said_short_past, true) {
-                        notices.push(Notice::PastTooShort {
-                            step: next,
-                            have: window.past.len(),
-                            need: settings.t_ini,
-                        });
-                    }
-                } else {
-                    self.said_short_past = false;
-                }
-                let forecast = match settings.forecast {
-                    ForecastSource::Published => {
-                        self.forecasts.remove(&next).unwrap_or_else(|| {
-                            notices.push(Notice::ForecastMissing {
-                                step: next,
-                                held: self.forecasts.keys().copied().collect(),
-                            });
-                            DemandForecast::default()
-                        })
-                    }
-                    ForecastSource::History => {
-                        crate::history_forecast(&window.past, r, settings.horizon, next)
-                    }
-                };
-                let plan = deepc_plan(settings, &window.past, &forecast, &e, &mut self.warm);
-                self.output.fallbacks += u64::from(self.warm.fell_back);
-                if settings.instances_file.is_some() && window.past.len() == settings.t_ini {
-                    instance = Some(Box::new(crate::Instance {
-                        step: next,
-                        past: window.past.clone(),
-                        requests_from: forecast.requests_from.clone(),
-                        requests_to: forecast.requests_to.clone(),
-                        empty: e.clone(),
-                    }));
-                }
-                plan
+        }
+    }
+
+    /// The DeePC plan for step `next` from the past and `e`: says when the
+    /// past is short or the forecast missing, and gives the instance to
+    /// record when one is asked for.
+    fn solve(
+        &mut self,
+        settings: &crate::DeepcSettings,
+        next: u64,
+        e: &[f64],
+        notices: &mut Vec<Notice>,
+        instance: &mut Option<Box<crate::Instance>>,
+    ) -> crate::solve::PlanParts {
+        let past = &self.window.past;
+        if past.len() < settings.t_ini {
+            if !std::mem::replace(&mut self.said_short_past, true) {
+                notices.push(Notice::PastTooShort {
+                    step: next,
+                    have: past.len(),
+                    need: settings.t_ini,
+                });
+            }
+        } else {
+            self.said_short_past = false;
+        }
+        let forecast = match settings.forecast {
+            ForecastSource::Published => self.forecasts.remove(&next).unwrap_or_else(|| {
+                notices.push(Notice::ForecastMissing {
+                    step: next,
+                    held: self.forecasts.keys().copied().collect(),
+                });
+                DemandForecast::default()
+            }),
+            ForecastSource::History => {
+                crate::history_forecast(past, self.config.regions, settings.horizon, next)
             }
         };
-        if matches!(self.config.mode, PlannerMode::Random) {
-            // Random mode keeps no window.
-            window.past.clear();
+        let plan = deepc_plan(settings, past, &forecast, e, &mut self.warm);
+        self.output.fallbacks += u64::from(self.warm.fell_back);
+        if settings.instances_file.is_some() && past.len() == settings.t_ini {
+            *instance = Some(Box::new(crate::Instance {
+                step: next,
+                past: past.clone(),
+                requests_from: forecast.requests_from.clone(),
+                requests_to: forecast.requests_to.clone(),
+                empty: e.to_vec(),
+            }));
         }
-        self.warmup_at.retain(|&s, _| s > step);
-        // Forecasts for steps already planned can never be used.
-        self.forecasts.retain(|&s, _| s > next);
-        let status = parts.status;
-        let plan = TransferPlan {
-            step: next,
-            regions: r as u32,
-            transfers: parts
-                .u
-                .iter()
-                .map(|&u| {
-                    if solved {
-                        amod_deepc_core::whole_vehicles(u)
-                    } else {
-                        // θ · e is exact: no solver error to allow for.
-                        (u + 1e-9).floor()
-                    }
-                })
-                .collect(),
-            ratios: parts.theta,
-            status: status as i32,
-            objective: parts.objective,
-            optimum: parts.u.clone(),
-            solve_time_us: parts.solve_us,
-            // The node's loop stamps the run it serves.
-            epoch: 0,
-        };
-        tracing::debug!(step = plan.step, status = ?status, "plan made");
-        self.output.plans += 1;
-        self.output.log.push(PlanRecord {
-            step: next,
-            optimum: parts.u.clone(),
-            status,
-            solve_us: parts.solve_us,
-        });
-        window.next_u = Some((parts.u, e));
-        self.forecast_given_up = None;
-        let mut actions: Vec<Action> = notices.into_iter().map(Action::Warn).collect();
-        actions.extend([Action::Publish(plan), Action::SaveWindow(window.clone())]);
-        actions.extend(instance.map(Action::RecordInstance));
-        actions
+        plan
+    }
+}
+
+/// The plan for step `next` of `r` regions from the planner's answer:
+/// whole vehicles of `u` (a solver's, allowing for its error, or `θ · e`,
+/// exact).
+fn transfer_plan(
+    next: u64,
+    r: usize,
+    parts: &crate::solve::PlanParts,
+    solved: bool,
+) -> TransferPlan {
+    TransferPlan {
+        step: next,
+        regions: r as u32,
+        transfers: parts
+            .u
+            .iter()
+            .map(|&u| {
+                if solved {
+                    amod_deepc_core::whole_vehicles(u)
+                } else {
+                    // θ · e is exact: no solver error to allow for.
+                    (u + 1e-9).floor()
+                }
+            })
+            .collect(),
+        ratios: parts.theta.clone(),
+        status: parts.status as i32,
+        objective: parts.objective,
+        optimum: parts.u.clone(),
+        solve_time_us: parts.solve_us,
+        // The node's loop stamps the run it serves.
+        epoch: 0,
     }
 }

@@ -10,6 +10,7 @@ use amod_proto::v1;
 use amod_sim_core::Simulator;
 
 use crate::bus::{Bus, next_region_change, of_this_run};
+use crate::collector::{AnswerCollector, NOT_ISSUED, Then, Timeout, mark_departed};
 use crate::wire::{self, Command};
 use crate::{Degraded, FleetError, FleetStats};
 
@@ -35,6 +36,8 @@ pub(crate) fn apply(
 
 /// Lockstep: waits for the answer of every expected region to `tick`;
 /// returns the commands by region (applied in region order by the caller).
+/// What to make of each batch and each coming and going is
+/// [`AnswerCollector`]'s; this only waits and feeds it.
 ///
 /// A node that goes away (its liveliness token gone) opens a degraded span
 /// at once and is still waited for until the timeout: if it comes back
@@ -50,50 +53,24 @@ pub(crate) async fn await_regions(
     stats: &mut FleetStats,
 ) -> Result<BTreeMap<u32, Vec<Command>>, FleetError> {
     let Wait { timeout, strict } = wait;
-    let mut answers: BTreeMap<u32, Vec<Command>> = BTreeMap::new();
-    // Regions whose node has missed a tick already are not waited for,
-    // only heard during a short grace once the others are in.
-    let down: Vec<u32> = expected
-        .iter()
-        .copied()
-        .filter(|&r| stats.open_span(r).is_some_and(|s| s.from_tick < tick.seq))
-        .collect();
-    // Nodes that went away since the last tick, and during this one after
-    // answering it: away from this tick, and from the next.
-    let mut gone_after_answer = Vec::new();
+    let mut collector = AnswerCollector::new(tick.seq, expected, stats);
+    // Nodes that went away since the last tick: away from this tick.
     if !strict {
         for region in bus.departed_regions().await {
             mark_departed(stats, expected, region, tick.seq);
         }
     }
     let mut deadline = tokio::time::Instant::now() + timeout;
-    let mut in_grace = false;
-    while answers.len() < expected.len() {
-        let awaited = expected
-            .iter()
-            .all(|r| answers.contains_key(r) || down.contains(r));
-        if !in_grace && awaited {
-            in_grace = true;
+    while !collector.is_complete() {
+        if collector.enters_grace() {
             deadline = deadline.min(tokio::time::Instant::now() + timeout.min(DOWN_GRACE));
         }
+        // A closed session ends the wait as the deadline does.
         let received = tokio::select! {
             received = bus.targets.recv() => received,
             (region, came) = next_region_change(&mut bus.region_nodes, &bus.keys), if !strict => {
-                if !came && bus.region_alive(region).await {
-                    // Its successor's token is alive: no departure.
-                } else if !came && answers.contains_key(&region) {
-                    gone_after_answer.push(region);
-                } else if !came {
-                    mark_departed(stats, expected, region, tick.seq);
-                } else if gone_after_answer.contains(&region) {
-                    // Gone after answering and back within the tick.
-                    gone_after_answer.retain(|&r| r != region);
-                } else if expected.contains(&region) && !answers.contains_key(&region) {
-                    tracing::info!(
-                        region,
-                        tick = tick.seq,
-                        "region node {region} is back: publishing the tick again for it"
-                    );
+                let successor = !came && bus.region_alive(region).await;
+                if let Then::Republish(region) = collector.on_node_change(region, came, successor, stats) {
                     bus.republish(region).await?;
                 }
                 continue;
@@ -102,118 +79,25 @@ pub(crate) async fn await_regions(
             _ = shutdown.wait() => return Err(FleetError::Interrupted { sim_time_s: sim.time_s() }),
         };
         let Some(received) = received else {
-            if in_grace {
-                break;
-            }
-            let silent: Vec<u32> = expected
-                .iter()
-                .copied()
-                .filter(|r| !answers.contains_key(r) && !down.contains(r))
-                .collect();
-            let region = silent.first().copied().unwrap_or_default();
-            if strict {
-                return Err(FleetError::Silent {
-                    region,
-                    tick: tick.seq,
-                    sim_time_s: sim.time_s(),
-                    timeout,
-                    key: bus.keys.region_targets(region),
-                });
-            }
-            for &r in &silent {
-                tracing::warn!(
-                    region = r,
-                    tick = tick.seq,
-                    ?timeout,
-                    "region node {r} did not answer: its region goes uncontrolled until it answers again"
-                );
-                if stats.open_span(r).is_none() {
-                    stats.degraded.push(Degraded {
-                        role: Degraded::region_role(r),
-                        from_tick: tick.seq,
-                        to_tick: None,
-                        ticks: 0,
+            match collector.on_deadline(strict, timeout, stats) {
+                Timeout::Silent(silent) if strict => {
+                    let region = silent.first().copied().unwrap_or_default();
+                    return Err(FleetError::Silent {
+                        region,
+                        tick: tick.seq,
+                        sim_time_s: sim.time_s(),
+                        timeout,
+                        key: bus.keys.region_targets(region),
                     });
                 }
+                Timeout::Silent(_) | Timeout::GraceOver => break,
             }
-            break;
         };
-        let Some(region) = bus.keys.region_of(&received.key) else {
-            bus.rejections.count("targets on an unexpected key");
-            continue;
-        };
-        let batch = received.message;
-        if !bus.of_this_run(&batch, || format!("region/{region}/targets")) {
-            continue;
-        }
-        if batch.tick_seq > tick.seq {
-            bus.rejections
-                .count(format!("region/{region}/targets: {NOT_ISSUED}"));
-            continue;
-        }
-        if batch.tick_seq != tick.seq || !expected.contains(&region) {
-            stats.stale_messages += 1;
-            continue;
-        }
-        // Checked against the city even when the region has answered
-        // already: a second batch that is invalid is refused and counted,
-        // a valid one is a repeat.
-        match wire::commands(sim, Some(region), &batch) {
-            Err(reason) => bus
-                .rejections
-                .count(format!("region/{region}/targets: {reason}")),
-            Ok(_) if answers.contains_key(&region) => stats.stale_messages += 1,
-            Ok(commands) => {
-                answers.insert(region, commands);
-            }
-        }
+        let key_region = bus.keys.region_of(&received.key);
+        let run = (&bus.rejections, bus.epoch);
+        collector.on_batch(key_region, &received.message, sim, run, stats);
     }
-    // Close the spans of nodes that answered again; count the others' tick.
-    for &region in expected {
-        let answered = answers.contains_key(&region);
-        let Some(span) = stats.open_span(region) else {
-            continue;
-        };
-        if answered {
-            // Away during this tick but back in time to answer it: the
-            // span ends here, with no tick missed.
-            span.to_tick = Some(if span.from_tick == tick.seq {
-                tick.seq
-            } else {
-                tick.seq - 1
-            });
-            tracing::info!(
-                region,
-                tick = tick.seq,
-                "region node {region} answers again"
-            );
-        } else {
-            span.ticks += 1;
-        }
-    }
-    for region in gone_after_answer {
-        mark_departed(stats, expected, region, tick.seq + 1);
-    }
-    Ok(answers)
-}
-
-/// Lockstep: `region`'s node went away; unless a span is open already, its
-/// region is degraded from tick `from` (0 ticks missed so far).
-fn mark_departed(stats: &mut FleetStats, expected: &[u32], region: u32, from: u64) {
-    if !expected.contains(&region) || stats.open_span(region).is_some() {
-        return;
-    }
-    tracing::warn!(
-        region,
-        tick = from,
-        "region node {region} went away (its liveliness token is gone): waiting for it until the answer timeout"
-    );
-    stats.degraded.push(Degraded {
-        role: Degraded::region_role(region),
-        from_tick: from,
-        to_tick: None,
-        ticks: 0,
-    });
+    Ok(collector.finish(stats))
 }
 
 /// The role of the upper-layer node in [`Degraded`] spans.
@@ -348,11 +232,6 @@ fn open_departure_span(
 /// a node that stopped answering (a restarted node answers as fast as the
 /// others, so it is heard again at once).
 const DOWN_GRACE: Duration = Duration::from_millis(20);
-
-/// The reason counted for a batch answering a tick the fleet has not issued
-/// (forged, or of another run): taken, it would make every real batch after
-/// it look stale.
-const NOT_ISSUED: &str = "for a tick not issued yet";
 
 /// How a live fleet at tick `now` takes a batch answering tick `answered`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

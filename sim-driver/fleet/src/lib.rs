@@ -33,6 +33,7 @@ use amod_sim_core::Simulator;
 
 mod answers;
 mod bus;
+mod collector;
 mod config;
 pub mod forecast;
 mod startup;

@@ -1,5 +1,7 @@
-"""Matching by amod's rule (DESIGN.md section 5, ``amod_sim_core``): pure,
-no SUMO and no clock, so it is tested alone (tests/test_matching.py).
+"""Matching by amod's rule (docs/simulator.md, "Matching"; ``amod_sim_core``):
+pure, no SUMO and no clock, so it is tested alone (tests/test_matching.py),
+and against the golden pools that ``cargo test`` checks the simulator with
+(``tests/golden/matching.json``).
 
 A request waits in the pool for at most T_m. At every step it is matched,
 in issue order, to the available vehicle (idle or relocating) that reaches
@@ -14,8 +16,15 @@ from __future__ import annotations
 
 import dataclasses
 import heapq
+import struct
 
 from amod_client.city import City
+
+
+def f32(seconds: float) -> float:
+    """``seconds`` rounded to the nearest f32, as the simulator's all-pairs
+    travel times are kept (``amod_city::paths``)."""
+    return struct.unpack("f", struct.pack("f", seconds))[0]
 
 
 class Reach:
@@ -45,10 +54,14 @@ class Reach:
                 continue
             for before, edge_s in self._into[node]:
                 t = time_s + edge_s
-                if t <= self.max_s and t < best.get(before, float("inf")):
+                # A little past max_s in f64 may be within it in f32.
+                if t <= self.max_s * (1 + 1e-6) and t < best.get(before, float("inf")):
                     best[before] = t
                     heapq.heappush(queue, (t, before))
-        found = sorted(best.items(), key=lambda item: (item[1], item[0]))
+        # As the simulator stores them: f32 (times equal in f32 are ties
+        # there, broken by vehicle index; compared in f64 they were not).
+        found = sorted(((node, f32(t)) for node, t in best.items() if f32(t) <= self.max_s),
+                       key=lambda item: (item[1], item[0]))
         self._cache[origin] = found
         return found
 
