@@ -107,41 +107,8 @@ fn the_exported_timing_gives_the_golden_excerpt() {
     }
 }
 
-/// A two-way line of nodes 0 – 1 – … whose edges take `edge_times_s`
-/// exactly (the edges' own travel times), as one region.
 fn line_city(edge_times_s: &[f64]) -> std::sync::Arc<amod_city::City> {
-    use amod_city::geo::LonLat;
-    use amod_city::graphml::{RawEdge, RawGraph, RawNode};
-    use amod_city::network::{Network, SpeedModel};
-    let nodes = (0..=edge_times_s.len())
-        .map(|i| RawNode {
-            osm_id: 1000 + i as u64,
-            pos: LonLat {
-                lon: 114.0 + 0.001 * i as f64,
-                lat: 22.5,
-            },
-        })
-        .collect();
-    let mut edges = Vec::new();
-    for (i, &t) in edge_times_s.iter().enumerate() {
-        for (from, to) in [(i, i + 1), (i + 1, i)] {
-            edges.push(RawEdge {
-                from,
-                to,
-                length_m: t * 10.0,
-                highway: vec![],
-                travel_time_s: Some(t),
-            });
-        }
-    }
-    let raw = RawGraph { nodes, edges };
-    let (network, cleaning) =
-        Network::from_raw(&raw, &SpeedModel::uniform(36.0)).unwrap_or_else(|e| panic!("{e}"));
-    let mut scenario = Scenario::default();
-    scenario.regions.count = 1;
-    scenario.regions.phi_o = vec![1.0];
-    scenario.regions.phi_d = vec![1.0];
-    amod_city::City::from_network(&scenario, network, cleaning, None, None)
+    amod_city::builtin::line_city(edge_times_s)
         .map(std::sync::Arc::new)
         .unwrap_or_else(|e| panic!("{e}"))
 }
@@ -214,5 +181,45 @@ fn the_simulator_matches_the_golden_pools() {
             .map(|&n| n as u64)
             .collect();
         assert_eq!(waiting, expected, "{name}: waiting");
+    }
+}
+
+#[test]
+fn the_built_in_city_has_the_golden_travel_times() {
+    let file = golden("paths.json");
+    let path = amod_tests::workspace_file(file["scenario"].as_str().unwrap_or_default());
+    let scenario = Scenario::read(&path).unwrap_or_else(|e| panic!("{e}"));
+    let city = amod_city::City::load(&scenario, None).unwrap_or_else(|e| panic!("{e}"));
+    let pairs = file["pairs"].as_array().cloned().unwrap_or_default();
+    assert!(pairs.len() >= 10, "the golden file holds its pairs");
+    let index = |osm: &Value| {
+        let osm = osm.as_u64().unwrap_or_default();
+        city.network
+            .index_of(osm)
+            .unwrap_or_else(|| panic!("no node {osm} in the built-in city"))
+    };
+    for pair in pairs {
+        let (from, to) = (index(&pair[0]), index(&pair[1]));
+        let seconds = city.paths.time_s(from, to);
+        // The golden value is an f32 written as a double. Within one f32
+        // step: the city scales its all-pairs times to the offered load
+        // after rounding them to f32 (`AllPairs::scale_times`), while the
+        // exported edges carry the scaled times in f64, so a sum along a
+        // path may round to the neighbouring f32 (one pair of the twelve).
+        let golden = pair[2].as_f64().unwrap_or(f64::NAN) as f32;
+        let steps =
+            (i64::from(seconds.to_bits() as i32) - i64::from(golden.to_bits() as i32)).abs();
+        assert!(steps <= 1, "{pair}: {seconds} s here");
+        let mut nodes = vec![from];
+        while let Some(&last) = nodes.last()
+            && last != to
+        {
+            nodes.push(city.paths.next_hop(last, to));
+        }
+        assert_eq!(
+            nodes.len() as u64,
+            pair[3].as_u64().unwrap_or(0),
+            "{pair}: nodes"
+        );
     }
 }

@@ -75,3 +75,44 @@ class FastestPathsTest(unittest.TestCase):
 
 if __name__ == "__main__":
     unittest.main()
+
+
+class GoldenPaths(unittest.TestCase):
+    """The bridge's A* on the built-in city takes the golden times that
+    ``cargo test`` checks Rust's all-pairs paths with
+    (``tests/golden/paths.json``; the city exported by $AMOD_BIN's
+    amod-sim, skipped without it, a failure under AMOD_REQUIRE_ALL)."""
+
+    def test_the_routes_take_the_golden_times(self):
+        import json
+        import os
+        import pathlib
+        import shutil
+        import struct
+        import subprocess
+        import tempfile
+
+        from amod_client.city import City
+
+        repo = pathlib.Path(__file__).resolve().parents[3]
+        sim = pathlib.Path(os.environ.get("AMOD_BIN") or "/nonexistent") / "amod-sim"
+        if not sim.is_file():
+            if os.environ.get("AMOD_REQUIRE_ALL"):
+                self.fail(f"AMOD_REQUIRE_ALL is set, yet there is no {sim}")
+            self.skipTest(f"SKIPPED: no amod-sim in AMOD_BIN ({sim})")
+        golden = json.loads((repo / "tests" / "golden" / "paths.json").read_text())
+        scratch = pathlib.Path(tempfile.mkdtemp(prefix="amod-routes-"))
+        self.addCleanup(shutil.rmtree, scratch, True)
+        subprocess.run([str(sim), "network", "--scenario", str(repo / golden["scenario"]), "--export",
+                        str(scratch / "city")], check=True, stdout=subprocess.DEVNULL,
+                       stderr=subprocess.DEVNULL)
+        city = City(scratch / "city")
+        paths = FastestPaths(city)
+        for source, target, seconds, nodes in golden["pairs"]:
+            with self.subTest(source=source, target=target):
+                path = paths.path(source, target)
+                total = sum(city.edge_time(a, b) for a, b in zip(path, path[1:]))
+                # Within one f32 step (tests/tests/golden.rs says why).
+                bits = [struct.unpack("i", struct.pack("f", x))[0] for x in (total, seconds)]
+                self.assertLessEqual(abs(bits[0] - bits[1]), 1)
+                self.assertEqual(len(path), nodes)

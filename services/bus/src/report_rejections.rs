@@ -129,6 +129,20 @@ fn truncated(reason: &str) -> String {
 mod tests {
     use super::*;
 
+    /// A session of its own and a reporter on `rejections/<node>`.
+    async fn reporter(node: &str) -> (Session, Rejections, RejectionReporter) {
+        let config = crate::loopback_args(None, None)
+            .to_config()
+            .unwrap_or_else(|e| panic!("{e}"));
+        let session = zenoh::open(config).await.unwrap_or_else(|e| panic!("{e}"));
+        let rejections = Rejections::default();
+        let key = format!("amod/test-report/rejections/{node}");
+        let reporter = RejectionReporter::new(&session, key, rejections.clone())
+            .await
+            .unwrap_or_else(|e| panic!("{e}"));
+        (session, rejections, reporter)
+    }
+
     fn counts(message: &RejectionCounts) -> Vec<(&str, u64)> {
         message
             .counts
@@ -139,21 +153,7 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn changed_counts_are_told_at_most_every_second_and_per_run() {
-        let session = zenoh::open(
-            crate::loopback_args(None, None)
-                .to_config()
-                .unwrap_or_default(),
-        )
-        .await
-        .unwrap_or_else(|e| panic!("{e}"));
-        let rejections = Rejections::default();
-        let mut reporter = RejectionReporter::new(
-            &session,
-            "amod/test-report/rejections/lp/0".into(),
-            rejections.clone(),
-        )
-        .await
-        .unwrap_or_else(|e| panic!("{e}"));
+        let (session, rejections, mut reporter) = reporter("lp/0").await;
         let t0 = Instant::now();
         assert_eq!(reporter.due(7, false, t0), None, "nothing refused");
         rejections.count("clock: decode");
@@ -186,21 +186,7 @@ mod tests {
     /// count is told again.
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn the_last_tick_tells_the_counts_even_none_or_unchanged() {
-        let session = zenoh::open(
-            crate::loopback_args(None, None)
-                .to_config()
-                .unwrap_or_default(),
-        )
-        .await
-        .unwrap_or_else(|e| panic!("{e}"));
-        let rejections = Rejections::default();
-        let mut reporter = RejectionReporter::new(
-            &session,
-            "amod/test-report/rejections/coverage/0".into(),
-            rejections.clone(),
-        )
-        .await
-        .unwrap_or_else(|e| panic!("{e}"));
+        let (session, rejections, mut reporter) = reporter("coverage/0").await;
         let t0 = Instant::now();
         let clean = reporter.due(7, true, t0);
         assert_eq!(

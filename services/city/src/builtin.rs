@@ -210,3 +210,40 @@ mod tests {
         assert_eq!(a.activity.len(), a.graph.nodes.len());
     }
 }
+
+/// A two-way line of nodes `0 – 1 – …` (OSM ids from 1000, 100 m apart
+/// east–west) whose edge `i` joins nodes `i` and `i + 1` in exactly
+/// `edge_times_s[i]` seconds (the edges' own travel times), as one region
+/// of the default scenario: the smallest city with known answers, for
+/// tests of matching and paths.
+pub fn line_city(edge_times_s: &[f64]) -> Result<crate::City, crate::CityError> {
+    let nodes = (0..=edge_times_s.len())
+        .map(|i| RawNode {
+            osm_id: 1000 + i as u64,
+            pos: LonLat {
+                lon: 114.0 + 0.001 * i as f64,
+                lat: 22.5,
+            },
+        })
+        .collect();
+    let mut edges = Vec::new();
+    for (i, &t) in edge_times_s.iter().enumerate() {
+        for (from, to) in [(i, i + 1), (i + 1, i)] {
+            edges.push(RawEdge {
+                from,
+                to,
+                length_m: t * 10.0,
+                highway: vec![],
+                travel_time_s: Some(t),
+            });
+        }
+    }
+    let raw = RawGraph { nodes, edges };
+    let speeds = crate::network::SpeedModel::uniform(36.0);
+    let (network, cleaning) = crate::network::Network::from_raw(&raw, &speeds)?;
+    let mut scenario = crate::Scenario::default();
+    scenario.regions.count = 1;
+    scenario.regions.phi_o = vec![1.0];
+    scenario.regions.phi_d = vec![1.0];
+    crate::City::from_network(&scenario, network, cleaning, None, None)
+}

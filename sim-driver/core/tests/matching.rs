@@ -4,45 +4,14 @@
 use std::sync::Arc;
 
 use amod_city::demand::Request;
-use amod_city::geo::LonLat;
-use amod_city::graphml::{RawEdge, RawGraph, RawNode};
-use amod_city::network::{CleaningStats, Network, SpeedModel};
 use amod_city::{City, Scenario};
 use amod_sim_core::sim::uniform_fleet;
 use amod_sim_core::{RequestEventKind, SimParams, Simulator, Status, TargetReason};
 
-/// A two-way line of nodes 0 – 1 – … with the given edge travel times
-/// (speed 36 km/h, so 10 m per second), as one region.
+/// A two-way line of nodes 0 – 1 – … with the given edge travel times,
+/// as one region (`amod_city::builtin::line_city`).
 fn line_city(edge_times_s: &[f64]) -> Arc<City> {
-    let nodes = (0..=edge_times_s.len())
-        .map(|i| RawNode {
-            osm_id: 1000 + i as u64,
-            pos: LonLat {
-                lon: 114.0 + 0.001 * i as f64,
-                lat: 22.5,
-            },
-        })
-        .collect();
-    let mut edges = Vec::new();
-    for (i, &t) in edge_times_s.iter().enumerate() {
-        for (from, to) in [(i, i + 1), (i + 1, i)] {
-            edges.push(RawEdge {
-                from,
-                to,
-                length_m: t * 10.0,
-                highway: vec![],
-                travel_time_s: None,
-            });
-        }
-    }
-    let raw = RawGraph { nodes, edges };
-    let (network, cleaning): (Network, CleaningStats) =
-        Network::from_raw(&raw, &SpeedModel::uniform(36.0)).unwrap_or_else(|e| panic!("{e}"));
-    let mut scenario = Scenario::default();
-    scenario.regions.count = 1;
-    scenario.regions.phi_o = vec![1.0];
-    scenario.regions.phi_d = vec![1.0];
-    match City::from_network(&scenario, network, cleaning, None, None) {
+    match amod_city::builtin::line_city(edge_times_s) {
         Ok(city) => Arc::new(city),
         Err(e) => panic!("{e}"),
     }
