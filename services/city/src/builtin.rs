@@ -198,19 +198,6 @@ fn street(
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn generation_is_deterministic() {
-        let (a, b) = (generate(), generate());
-        assert_eq!(a.graph, b.graph);
-        assert_eq!(a.activity, b.activity);
-        assert_eq!(a.activity.len(), a.graph.nodes.len());
-    }
-}
-
 /// A two-way line of nodes `0 – 1 – …` (OSM ids from 1000, 100 m apart
 /// east–west) whose edge `i` joins nodes `i` and `i + 1` in exactly
 /// `edge_times_s[i]` seconds (the edges' own travel times), as one region
@@ -246,4 +233,17 @@ pub fn line_city(edge_times_s: &[f64]) -> Result<crate::City, crate::CityError> 
     scenario.regions.phi_o = vec![1.0];
     scenario.regions.phi_d = vec![1.0];
     crate::City::from_network(&scenario, network, cleaning, None, None)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn generation_is_deterministic() {
+        let (a, b) = (generate(), generate());
+        assert_eq!(a.graph, b.graph);
+        assert_eq!(a.activity, b.activity);
+        assert_eq!(a.activity.len(), a.graph.nodes.len());
+    }
 }
