@@ -10,8 +10,6 @@
 //! scenario's `fleet.vehicles` vehicles, placed uniformly at random by the
 //! seed, as every policy of `amod-sim run` starts (before any warm-up).
 
-use std::fmt::Write as _;
-
 use amod_city::City;
 use amod_sim_core::sim::uniform_fleet;
 use serde::{Deserialize, Serialize};
@@ -61,23 +59,25 @@ impl Replay {
     pub fn new(city: &City, seed: u64) -> Self {
         let osm = |node: u32| city.network.node(node).osm_id;
         let requests = city.requests(seed);
-        let mut requests_csv = String::from("id,issue_s,origin,destination\n");
-        for r in &requests {
-            // Writing into a String cannot fail.
-            let _ = writeln!(
-                requests_csv,
-                "{},{},{},{}",
-                r.id,
-                r.issue_s,
-                osm(r.origin),
-                osm(r.destination)
-            );
-        }
+        let requests_csv = csv_text(
+            ["id", "issue_s", "origin", "destination"],
+            requests.iter().map(|r| {
+                [
+                    r.id.to_string(),
+                    r.issue_s.to_string(),
+                    osm(r.origin).to_string(),
+                    osm(r.destination).to_string(),
+                ]
+            }),
+        );
         let vehicles = city.scenario.fleet.vehicles;
-        let mut fleet_csv = String::from("vehicle,node\n");
-        for (i, &node) in uniform_fleet(city, vehicles, seed).iter().enumerate() {
-            let _ = writeln!(fleet_csv, "{},{}", i + 1, osm(node));
-        }
+        let fleet_csv = csv_text(
+            ["vehicle", "node"],
+            uniform_fleet(city, vehicles, seed)
+                .iter()
+                .enumerate()
+                .map(|(i, &node)| [(i + 1).to_string(), osm(node).to_string()]),
+        );
         Self {
             run: RunFile {
                 scenario: city.scenario.name.clone(),
@@ -94,4 +94,20 @@ impl Replay {
             fleet_csv,
         }
     }
+}
+
+/// CSV text of `header` and `rows` (each value as its Display writes it:
+/// the shortest form that reads back to the same number).
+fn csv_text<const N: usize>(header: [&str; N], rows: impl Iterator<Item = [String; N]>) -> String {
+    let mut writer = csv::Writer::from_writer(Vec::new());
+    // Writing into memory cannot fail.
+    let _ = writer.write_record(header);
+    for row in rows {
+        let _ = writer.write_record(&row);
+    }
+    writer
+        .into_inner()
+        .ok()
+        .and_then(|bytes| String::from_utf8(bytes).ok())
+        .unwrap_or_default()
 }

@@ -1,7 +1,7 @@
 //! `amod-sim` end to end: the built-in city's report, and user errors
 //! that must end with a message and a non-zero exit, never a panic.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 
 fn amod_sim(args: &[&str]) -> Output {
@@ -19,14 +19,12 @@ fn scenario(name: &str) -> String {
     format!("{}/../scenarios/{name}", env!("CARGO_MANIFEST_DIR"))
 }
 
-/// A fresh scratch directory for one test.
-fn scratch(test: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("amod-cli-{test}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    if let Err(e) = std::fs::create_dir_all(&dir) {
-        panic!("cannot create {}: {e}", dir.display());
-    }
-    dir
+/// A fresh scratch directory for one test, removed when it is dropped.
+fn scratch(test: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("amod-cli-{test}-"))
+        .tempdir()
+        .unwrap_or_else(|e| panic!("cannot make a scratch directory: {e}"))
 }
 
 fn write(path: &Path, text: &str) {
@@ -135,7 +133,8 @@ fn builtin_city_has_the_paper_size_shares_and_load() {
 
 #[test]
 fn truncated_graphml_is_a_clear_error() {
-    let dir = scratch("truncated");
+    let scratch = scratch("truncated");
+    let dir = scratch.path();
     let graphml = r#"<?xml version='1.0' encoding='utf-8'?>
 <graphml xmlns="http://graphml.graphdrawing.org/xmlns">
   <key id="d0" for="node" attr.name="y" attr.type="string" />
@@ -154,7 +153,8 @@ fn truncated_graphml_is_a_clear_error() {
 
 #[test]
 fn unknown_scenario_key_is_named() {
-    let dir = scratch("unknown-key");
+    let scratch = scratch("unknown-key");
+    let dir = scratch.path();
     let scenario = dir.join("typo.toml");
     write(&scenario, "[fleet]\nvehicels = 300\n");
     let output = amod_sim(&["network", "--scenario", &scenario.display().to_string()]);
@@ -208,7 +208,8 @@ fn set_overrides_a_scenario_key_and_is_checked_like_the_file() {
 #[test]
 fn a_bad_out_path_or_endpoint_is_refused_before_the_run() {
     let builtin = scenario("builtin.toml");
-    let file = scratch("bad-out").join("a-file");
+    let scratch = scratch("bad-out");
+    let file = scratch.path().join("a-file");
     write(&file, "");
     let inside_a_file = file.join("series").display().to_string();
     let none = ["run", "--scenario", &builtin, "--policy", "none"];
@@ -261,7 +262,8 @@ fn exported_city_reimports_as_the_same_network() {
     use amod_city::scenario::NetworkSource;
     use amod_city::{City, Scenario};
 
-    let dir = scratch("export");
+    let scratch = scratch("export");
+    let dir = scratch.path();
     // Not there yet: created.
     let out = dir.join("city");
     let output = amod_sim(&[
@@ -407,7 +409,8 @@ fn csv_rows(path: &Path, header: &str) -> Vec<Vec<String>> {
 
 #[test]
 fn an_export_directory_that_cannot_be_made_is_refused_first() {
-    let file = scratch("bad-export").join("a-file");
+    let scratch = scratch("bad-export");
+    let file = scratch.path().join("a-file");
     write(&file, "");
     let inside_a_file = file.join("city").display().to_string();
     let output = amod_sim(&[

@@ -17,7 +17,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
-use support::{Processes, Scratch, binary};
+use support::{Processes, binary};
 
 const SCENARIO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/builtin.toml");
 /// Warm-up 20 ticks (idle), window 40, one upper step after: a minute of
@@ -108,17 +108,15 @@ fn the_dashboard_shows_a_live_run_in_a_real_browser() {
             why,
         );
     }
-    let scratch =
-        Scratch(std::env::temp_dir().join(format!("amod-dashboard-{}", std::process::id())));
-    std::fs::create_dir_all(&scratch.0).unwrap_or_else(|e| panic!("{e}"));
+    let scratch = support::scratch("dashboard");
     let text = std::fs::read_to_string(SCENARIO).unwrap_or_else(|e| panic!("{e}"));
-    let scenario = scratch.0.join("short.toml");
+    let scenario = scratch.path().join("short.toml");
     std::fs::write(
         &scenario,
         format!("{text}\n[time]\nwarmup_s = 600.0\nwindow_s = 1200.0\n\n[upper]\nhorizon = 1\n"),
     )
     .unwrap_or_else(|e| panic!("{e}"));
-    let series = scratch.0.join("series");
+    let series = scratch.path().join("series");
     let fleet = format!("test-dashboard-{}", std::process::id());
     let port = amod_bus::free_local_port().unwrap_or_else(|e| panic!("{e}"));
     let endpoint = format!("tcp/127.0.0.1:{port}");
@@ -235,7 +233,7 @@ fn the_dashboard_shows_a_live_run_in_a_real_browser() {
                     "vehicles on the map: {ready}"
                 );
                 assert_eq!(ready[1].as_str(), Some("5"), "regions on the map: {ready}");
-                let shot = scratch.0.with_extension("png");
+                let shot = scratch.path().with_extension("png");
                 std::fs::write(&shot, browser.screenshot()).unwrap_or_else(|e| panic!("{e}"));
                 let kept = std::env::temp_dir().join("amod-dashboard-test.png");
                 let _ = std::fs::copy(&shot, &kept);

@@ -14,7 +14,7 @@
 //! may be missing or stale.
 
 use std::collections::{BTreeMap, HashMap};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -168,15 +168,6 @@ fn short_scenario(path: &Path) -> Scenario {
     Scenario::read(path).unwrap_or_else(|e| panic!("{e}"))
 }
 
-/// Removes the scratch folder when the test ends, whatever happens.
-struct Scratch(PathBuf);
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
 /// Where Compose is installed (`docker compose`, or Debian's Python
 /// `docker-compose` 1.29, whose stricter schema matters): whether it accepts
 /// the file, alone and with the host-network override.
@@ -251,11 +242,11 @@ async fn the_compose_services_run_as_processes_give_the_embedded_metrics() {
             "no Compose here, so `docker compose config` was not run",
         ),
     }
-    let scratch = std::env::temp_dir().join(format!("amod-deploy-{}", std::process::id()));
-    if let Err(e) = std::fs::create_dir_all(&scratch) {
-        panic!("{}: {e}", scratch.display());
-    }
-    let _cleanup = Scratch(scratch.clone());
+    let cleanup = tempfile::Builder::new()
+        .prefix("amod-deploy-")
+        .tempdir()
+        .unwrap_or_else(|e| panic!("cannot make a scratch directory: {e}"));
+    let scratch = cleanup.path();
     let scenario_path = scratch.join("short.toml");
     let scenario = short_scenario(&scenario_path);
     let fleet = format!("deploy-{}", std::process::id());
@@ -304,7 +295,7 @@ async fn the_compose_services_run_as_processes_give_the_embedded_metrics() {
         .args(
             router.command[1..]
                 .iter()
-                .map(|a| host_path(router, a, &scratch)),
+                .map(|a| host_path(router, a, scratch)),
         )
         .args(["--listen", &endpoint])
         .arg("--dictionary")
@@ -327,7 +318,7 @@ async fn the_compose_services_run_as_processes_give_the_embedded_metrics() {
         };
         let mut command = Command::new(binary(program));
         command
-            .args(args.iter().map(|a| host_path(service, a, &scratch)))
+            .args(args.iter().map(|a| host_path(service, a, scratch)))
             .args(["--connect", &endpoint])
             .current_dir(workspace_root())
             .env("RUST_LOG", "warn")
@@ -363,7 +354,7 @@ async fn the_compose_services_run_as_processes_give_the_embedded_metrics() {
     };
     let mut collect_command = Command::new(binary(program));
     collect_command
-        .args(args.iter().map(|a| host_path(collect, a, &scratch)))
+        .args(args.iter().map(|a| host_path(collect, a, scratch)))
         .current_dir(workspace_root())
         .env("RUST_LOG", "warn");
     match tokio::task::spawn_blocking(move || collect_command.output()).await {

@@ -58,7 +58,11 @@ async fn a_short_experiment_writes_the_table_of_all_six_rows() {
     };
     let deepc =
         sim_driver::collect::deepc_settings(&city, &data, 150.0).unwrap_or_else(|e| panic!("{e}"));
-    let out = std::env::temp_dir().join(format!("amod-experiment-{}", std::process::id()));
+    let scratch = tempfile::Builder::new()
+        .prefix("amod-experiment-")
+        .tempdir()
+        .unwrap_or_else(|e| panic!("cannot make a scratch directory: {e}"));
+    let out = scratch.path().join("out");
     let deepc_alpha0 = match sim_driver::collect::deepc_settings(&city, &data, 0.0) {
         Ok(d) => Some(d),
         Err(e) => panic!("{e}"),
@@ -137,5 +141,4 @@ async fn a_short_experiment_writes_the_table_of_all_six_rows() {
         let bytes = std::fs::read(out.join(figure)).unwrap_or_default();
         assert!(bytes.starts_with(b"\x89PNG"), "{figure} is not a PNG");
     }
-    let _ = std::fs::remove_dir_all(&out);
 }

@@ -25,7 +25,6 @@ use sim_driver::run::{Policy, RunReport};
 
 #[allow(dead_code, unused_imports)]
 mod support;
-use support::Scratch;
 
 /// The node processes, by name, killed when the test ends.
 struct Nodes(Vec<(String, Command, Child)>);
@@ -166,10 +165,9 @@ fn check(clean: &RunReport, faulty: &RunReport, role: &str) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn killed_nodes_rejoin_a_lockstep_run() {
-    let dir = std::env::temp_dir().join(format!("amod-faults-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
-    let _scratch = Scratch(dir.clone());
-    let (scenario_path, city) = scenario(&dir);
+    let scratch = support::scratch("faults");
+    let dir = scratch.path();
+    let (scenario_path, city) = scenario(dir);
     let scenario_arg = scenario_path.display().to_string();
     let data = dir.join("collected.json");
     let collected = Command::new(support::binary("amod-sim"))

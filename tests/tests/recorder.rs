@@ -19,7 +19,7 @@ use amod_proto::v1::{RegionReport, Tick, TransferPlan};
 
 #[allow(dead_code, unused_imports)]
 mod support;
-use support::{Processes, Scratch};
+use support::Processes;
 
 /// Upper steps recorded: enough for a Hankel matrix of full row rank at
 /// T_ini = 2, N = 1 (117 rows, 148 columns), so that any past is matched.
@@ -64,10 +64,9 @@ fn scenario(dir: &Path) -> PathBuf {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_recorded_run_gives_the_collected_file_and_deepc_plans_from_it() {
-    let dir = std::env::temp_dir().join(format!("amod-recorder-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{e}"));
-    let _scratch = Scratch(dir.clone());
-    let scenario = scenario(&dir).display().to_string();
+    let scratch = support::scratch("recorder");
+    let dir = scratch.path();
+    let scenario = scenario(dir).display().to_string();
     let (collected, recorded) = (dir.join("A.json"), dir.join("B.json"));
 
     let status = Command::new(support::binary("amod-sim"))

@@ -8,7 +8,8 @@ use std::sync::{Arc, Mutex};
 
 use amod_proto::{Name, Validate, ValidationError, encoding_of};
 use prost::Message;
-use tokio::sync::{mpsc, watch};
+use tokio::sync::mpsc;
+use tokio_util::sync::{CancellationToken, DropGuard};
 
 pub use zenoh::Session;
 
@@ -509,37 +510,45 @@ where
 // ---------------------------------------------------------------------------
 // Shutdown
 
-/// Fires a [`Shutdown`].
+/// Fires a [`Shutdown`]: by [`ShutdownTrigger::trigger`], or when its
+/// last clone is dropped (a node whose owner went away stops too).
 #[derive(Debug, Clone)]
-pub struct ShutdownTrigger(Arc<watch::Sender<bool>>);
+pub struct ShutdownTrigger {
+    token: CancellationToken,
+    _on_drop: Arc<DropGuard>,
+}
 
 impl ShutdownTrigger {
     /// Asks every listener to stop.
     pub fn trigger(&self) {
-        self.0.send_replace(true);
+        self.token.cancel();
     }
 }
 
 /// A graceful-shutdown signal (after mini-redis): cheap to clone, every clone
-/// sees the trigger.
+/// sees the trigger. A `tokio_util` cancellation token underneath.
 #[derive(Debug, Clone)]
-pub struct Shutdown(watch::Receiver<bool>);
+pub struct Shutdown(CancellationToken);
 
 impl Shutdown {
     /// A new signal and its trigger.
     pub fn new() -> (ShutdownTrigger, Shutdown) {
-        let (sender, receiver) = watch::channel(false);
-        (ShutdownTrigger(Arc::new(sender)), Shutdown(receiver))
+        let token = CancellationToken::new();
+        let trigger = ShutdownTrigger {
+            token: token.clone(),
+            _on_drop: Arc::new(token.clone().drop_guard()),
+        };
+        (trigger, Shutdown(token))
     }
 
     /// Whether it has fired.
     pub fn is_triggered(&self) -> bool {
-        *self.0.borrow()
+        self.0.is_cancelled()
     }
 
     /// Waits until it fires (or its trigger is gone).
     pub async fn wait(&mut self) {
-        let _ = self.0.wait_for(|stop| *stop).await;
+        self.0.cancelled().await;
     }
 }
 

@@ -39,7 +39,7 @@ pub struct Browser {
     base: String,
     session: String,
     driver: Child,
-    _profile: super::support::Scratch,
+    _profile: tempfile::TempDir,
 }
 
 impl Browser {
@@ -68,9 +68,7 @@ impl Browser {
             );
             std::thread::sleep(Duration::from_millis(100));
         }
-        let profile = super::support::Scratch(
-            std::env::temp_dir().join(format!("amod-chromium-{}-{port}", std::process::id())),
-        );
+        let profile = super::support::scratch("chromium");
         // The flags that keep Chromium off the network (this machine's is
         // closed; unasked connections are refused many at a time).
         let args = [
@@ -83,7 +81,7 @@ impl Browser {
             "--disable-component-update".into(),
             "--disable-sync".into(),
             format!("--window-size={width},{height}"),
-            format!("--user-data-dir={}", profile.0.display()),
+            format!("--user-data-dir={}", profile.path().display()),
         ];
         let capabilities = json!({"capabilities": {"alwaysMatch": {
             "browserName": "chrome",

@@ -76,13 +76,12 @@ pub async fn listening_session() -> (amod_bus::Session, String) {
     (session, endpoint)
 }
 
-/// Removes a scratch folder when the test ends, whatever happens.
-pub struct Scratch(pub PathBuf);
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
+/// A fresh scratch folder, removed when the test ends, whatever happens.
+pub fn scratch(tag: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("amod-{tag}-"))
+        .tempdir()
+        .unwrap_or_else(|e| panic!("cannot make a scratch directory: {e}"))
 }
 
 /// A report without its timing keys.
