@@ -223,3 +223,49 @@ fn the_built_in_city_has_the_golden_travel_times() {
         );
     }
 }
+
+#[test]
+fn the_fleet_forecasts_the_golden_counts() {
+    use amod_sim_core::{SimParams, Simulator};
+    let file = golden("forecast.json");
+    let path = amod_tests::workspace_file(file["scenario"].as_str().unwrap_or_default());
+    let scenario = Scenario::read(&path).unwrap_or_else(|e| panic!("{e}"));
+    let city = amod_city::City::load(&scenario, None).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(city.partition.count() as f64, number(&file, "regions"));
+    assert_eq!(scenario.upper.horizon as f64, number(&file, "horizon"));
+    assert_eq!(scenario.upper.step_s, number(&file, "upper_s"));
+    // The golden requests name regions: each stands at its region's first node.
+    let node_of = |region: u64| {
+        let found = city
+            .partition
+            .region_of
+            .iter()
+            .position(|&r| u64::from(r) == region);
+        found.unwrap_or_else(|| panic!("no node in region {region}")) as u32
+    };
+    let requests = file["requests"]
+        .as_array()
+        .cloned()
+        .unwrap_or_default()
+        .iter()
+        .map(|r| amod_city::demand::Request {
+            id: r[0].as_u64().unwrap_or(0),
+            issue_s: r[1].as_f64().unwrap_or(f64::NAN),
+            origin: node_of(r[2].as_u64().unwrap_or(0)),
+            destination: node_of(r[3].as_u64().unwrap_or(0)),
+        })
+        .collect();
+    let params = SimParams {
+        step_s: 1.0,
+        pool_s: 60.0,
+        max_wait_s: 240.0,
+        window: (0.0, 10_000.0),
+        sample_s: 60.0,
+    };
+    let sim = Simulator::new(std::sync::Arc::new(city), params, requests, &[]);
+    let first = number(&file, "first") as u64;
+    let forecast = sim_driver::fleet::forecast::oracle_forecast(&sim, first);
+    assert_eq!(forecast.step, first);
+    assert_eq!(forecast.requests_from, numbers(&file["requests_from"]));
+    assert_eq!(forecast.requests_to, numbers(&file["requests_to"]));
+}

@@ -35,3 +35,24 @@ class OracleCountsTest(unittest.TestCase):
 
 if __name__ == "__main__":
     unittest.main()
+
+
+class GoldenForecast(unittest.TestCase):
+    """The oracle forecast as the bridge counts it, against the golden one
+    ``cargo test`` checks the fleet's with (``tests/golden/forecast.json``)."""
+
+    def test_the_golden_forecast(self):
+        import json
+        import pathlib
+
+        path = pathlib.Path(__file__).resolve().parents[3] / "tests" / "golden" / "forecast.json"
+        golden = json.loads(path.read_text())
+        requests = [Request(rid, issue_s, origin, destination)
+                    for rid, issue_s, origin, destination in golden["requests"]]
+        regions = golden["regions"]
+        # Requests name regions here: each region its own node.
+        origins, destinations = oracle_counts(
+            requests, [r.issue_s for r in requests], {r: r for r in range(regions)}, regions,
+            golden["first"], golden["horizon"], golden["upper_s"])
+        self.assertEqual(origins, golden["requests_from"])
+        self.assertEqual(destinations, golden["requests_to"])
