@@ -78,6 +78,17 @@ impl Refused {
             Refused::Ahead => "too far ahead of the node's tick",
         }
     }
+
+    /// Counts a part the assembler would not take: a stale one is normal
+    /// (a late message), counted in `stale`; one too far ahead, or one too
+    /// many before the first tick, is refused and counted in `rejections`
+    /// as `<part>: <why>`.
+    pub fn count(self, part: &str, rejections: &crate::Rejections, stale: &mut u64) {
+        match self {
+            Refused::Stale => *stale += 1,
+            other => rejections.count(format!("{part}: {}", other.reason())),
+        }
+    }
 }
 
 /// What [`Assembler::next`] hands back.

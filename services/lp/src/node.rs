@@ -92,14 +92,9 @@ impl LpNode {
         self.rejections.count(reason);
     }
 
-    /// A part the assembler would not take: a stale one is normal (a late
-    /// message), counted apart; one too far ahead, or one too many before
-    /// the first tick, is refused and counted with its reason.
+    /// A part the assembler would not take ([`Refused::count`]).
     fn refused(&mut self, part: &str, refused: Refused) {
-        match refused {
-            Refused::Stale => self.stats.stale += 1,
-            other => self.reject(format!("{part}: {}", other.reason())),
-        }
+        refused.count(part, &self.rejections, &mut self.stats.stale);
     }
 
     /// Requests waiting for a vehicle, as far as the node knows.

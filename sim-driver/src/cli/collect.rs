@@ -15,7 +15,7 @@ pub struct CollectArgs {
     #[command(flatten)]
     scenario: ScenarioArgs,
     /// Upper steps to record (the scenario's upper.t_d by default).
-    #[arg(long)]
+    #[arg(long, value_parser = super::at_least_one)]
     steps: Option<usize>,
     /// Seed of the fleet, the requests and the random ratios. The default is
     /// the scenario's `upper.collection_seed` (1000003 unless set), the seed
@@ -37,7 +37,8 @@ pub async fn run(args: &CollectArgs) -> anyhow::Result<()> {
     let mut scenario = args.scenario.scenario()?;
     let steps = args.steps.unwrap_or(scenario.upper.t_d);
     if steps == 0 {
-        anyhow::bail!("--steps must be at least 1");
+        // --steps is checked by clap; the scenario's may still be 0.
+        anyhow::bail!("upper.t_d of the scenario must be at least 1 (or give --steps)");
     }
     super::check_out_file(&args.out)?;
     let step_s = scenario.upper.step_s;

@@ -20,7 +20,7 @@ pub struct ExperimentArgs {
     #[arg(long, value_parser = parse_seeds, value_name = "SEEDS")]
     seeds: Option<Seeds>,
     /// Runs at a time (each run uses about one core).
-    #[arg(long, default_value_t = 2, value_name = "N")]
+    #[arg(long, default_value_t = 2, value_name = "N", value_parser = super::at_least_one)]
     jobs: usize,
     /// α of the DeePC objective (default: the scenario's upper.alpha).
     #[arg(long)]
@@ -30,9 +30,6 @@ pub struct ExperimentArgs {
 /// Runs every row of the Table for every seed, writes the tables and
 /// figures into `--out`, and prints the Markdown table on stdout.
 pub async fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
-    if args.jobs == 0 {
-        anyhow::bail!("--jobs must be at least 1");
-    }
     super::check_out_dir(&args.out)?;
     let city = Arc::new(args.scenario.load()?);
     let seeds = args

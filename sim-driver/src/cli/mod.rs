@@ -174,6 +174,35 @@ fn check_out_file(path: &std::path::Path) -> anyhow::Result<()> {
     })
 }
 
+/// A count of at least one (`--jobs`, `--steps`, `--vehicles`), as clap
+/// parses it: a 0 is refused with the flag's name.
+fn at_least_one(text: &str) -> Result<usize, String> {
+    match text.trim().parse::<usize>() {
+        Ok(0) => Err("must be at least 1".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(format!("{e}")),
+    }
+}
+
+/// A positive, finite number of seconds (or of simulated seconds per
+/// second), as clap parses it.
+fn positive(text: &str) -> Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
+        Ok(x) => Err(format!("must be a positive number (got {x})")),
+        Err(e) => Err(format!("{e}")),
+    }
+}
+
+/// A finite number of seconds, 0 or more, as clap parses it.
+fn non_negative(text: &str) -> Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() && x >= 0.0 => Ok(x),
+        Ok(x) => Err(format!("must be a number of seconds, 0 or more (got {x})")),
+        Err(e) => Err(format!("{e}")),
+    }
+}
+
 /// A list of seeds (one clap value).
 #[derive(Debug, Clone)]
 struct Seeds(Vec<u64>);

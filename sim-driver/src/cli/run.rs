@@ -21,7 +21,7 @@ pub struct RunArgs {
     policy: Policy,
     /// Fleet size (default: the scenario's). A larger fleet is the same
     /// vehicles plus more, placed uniformly at random at the start.
-    #[arg(long)]
+    #[arg(long, value_parser = super::at_least_one)]
     vehicles: Option<usize>,
     /// Seed of the fleet and the requests (default: the scenario's first seed).
     #[arg(long)]
@@ -36,7 +36,7 @@ pub struct RunArgs {
     #[arg(long)]
     live: bool,
     /// In live mode, simulated seconds per wall-clock second.
-    #[arg(long, default_value_t = 1.0, requires = "live", value_name = "X")]
+    #[arg(long, default_value_t = 1.0, requires = "live", value_name = "X", value_parser = super::positive)]
     speed: f64,
     /// In live mode, behave like a real fleet: publish no clock (and no
     /// forecast); the nodes act on their own wall clocks (`--own-clock
@@ -46,10 +46,10 @@ pub struct RunArgs {
     #[arg(long, requires = "live")]
     no_clock: bool,
     /// Lockstep: longest wait for one tick's answers, seconds.
-    #[arg(long, default_value_t = 10.0, value_name = "SECONDS")]
+    #[arg(long, default_value_t = 10.0, value_name = "SECONDS", value_parser = super::positive)]
     answer_timeout: f64,
     /// Longest wait for the policy's nodes to come up, seconds.
-    #[arg(long, default_value_t = 30.0, value_name = "SECONDS")]
+    #[arg(long, default_value_t = 30.0, value_name = "SECONDS", value_parser = super::non_negative)]
     startup_timeout: f64,
     /// Deployment name: every key is under amod/<FLEET>/.
     #[arg(long, default_value = "default", value_name = "NAME")]
@@ -124,21 +124,6 @@ fn parse_forecast(text: &str) -> Result<ForecastChoice, String> {
 /// process unless the Zenoh flags name external ones), writes the time
 /// series if asked, and prints the report on stdout.
 pub async fn run(args: &RunArgs) -> anyhow::Result<()> {
-    if !(args.speed.is_finite() && args.speed > 0.0) {
-        anyhow::bail!(
-            "--speed must be a positive number of simulated seconds per second (got {})",
-            args.speed
-        );
-    }
-    if !(args.answer_timeout.is_finite() && args.answer_timeout > 0.0) {
-        anyhow::bail!("--answer-timeout must be a positive number of seconds");
-    }
-    if !(args.startup_timeout.is_finite() && args.startup_timeout >= 0.0) {
-        anyhow::bail!("--startup-timeout must be a number of seconds");
-    }
-    if args.vehicles == Some(0) {
-        anyhow::bail!("--vehicles must be at least 1");
-    }
     if args.no_clock && args.warmup == Warmup::Collection {
         anyhow::bail!(
             "--no-clock needs --warmup idle: nodes on their own clocks cannot be told that a warm-up is in progress"

@@ -41,7 +41,7 @@ struct SweepCommon {
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
     /// Runs at a time (each run uses about one core).
-    #[arg(long, default_value_t = 2, value_name = "N")]
+    #[arg(long, default_value_t = 2, value_name = "N", value_parser = super::at_least_one)]
     jobs: usize,
 }
 
@@ -116,9 +116,6 @@ pub async fn run(args: &SweepArgs) -> anyhow::Result<()> {
         SweepKind::Noise(a) => &a.common,
         SweepKind::Lambda(a) => &a.common,
     };
-    if common.jobs == 0 {
-        anyhow::bail!("--jobs must be at least 1");
-    }
     let finite = |name: &str, xs: &[f64]| -> anyhow::Result<()> {
         if xs.is_empty() || xs.iter().any(|x| !x.is_finite()) {
             anyhow::bail!("{name} needs finite numbers");

@@ -103,6 +103,17 @@ impl Scenario {
             "seeds of one experiment",
         )?;
         self.validate_bounds()?;
+        self.validate_network()?;
+        self.validate_regions()?;
+        self.validate_demand()?;
+        self.validate_time()?;
+        self.validate_upper()?;
+        positive("lower.radius_s", self.lower.radius_s)?;
+        Ok(())
+    }
+
+    /// The network's source and speeds.
+    fn validate_network(&self) -> Result<(), ScenarioError> {
         let n = &self.network;
         match (n.source, &n.graphml) {
             (NetworkSource::Graphml, None) => {
@@ -131,6 +142,11 @@ impl Scenario {
                 format!("must be in (0, 10] (got {load})"),
             ));
         }
+        Ok(())
+    }
+
+    /// The regions: their count, shares and order.
+    fn validate_regions(&self) -> Result<(), ScenarioError> {
         let r = &self.regions;
         if r.count == 0 || r.count > MAX_REGIONS {
             return Err(invalid(
@@ -153,6 +169,11 @@ impl Scenario {
                 ));
             }
         }
+        Ok(())
+    }
+
+    /// The demand model's files and numbers.
+    fn validate_demand(&self) -> Result<(), ScenarioError> {
         let d = &self.demand;
         if d.source == DemandSource::Od && d.od_file.is_none() {
             return Err(invalid(
@@ -177,6 +198,12 @@ impl Scenario {
         non_negative("demand.density_bandwidth_m", d.density_bandwidth_m)?;
         positive("demand.od_cell_deg[0]", d.od_cell_deg[0])?;
         positive("demand.od_cell_deg[1]", d.od_cell_deg[1])?;
+        Ok(())
+    }
+
+    /// The fleet, the time frame, matching and the two layers' periods
+    /// (the tick rule's).
+    fn validate_time(&self) -> Result<(), ScenarioError> {
         if self.fleet.vehicles == 0 {
             return Err(invalid("fleet.vehicles", "must be at least 1 (got 0)"));
         }
@@ -216,6 +243,12 @@ impl Scenario {
                 ),
             ));
         }
+        Ok(())
+    }
+
+    /// DeePC's sizes and weights.
+    fn validate_upper(&self) -> Result<(), ScenarioError> {
+        let (u, r) = (&self.upper, &self.regions);
         for (key, value) in [
             ("upper.t_d", u.t_d),
             ("upper.t_ini", u.t_ini),
@@ -255,7 +288,6 @@ impl Scenario {
                 }
             }
         }
-        positive("lower.radius_s", self.lower.radius_s)?;
         Ok(())
     }
 
