@@ -165,20 +165,7 @@ impl City {
         data_dir: Option<&Path>,
     ) -> Result<Self, CityError> {
         scenario.validate()?;
-        if network.fixed_travel_times() {
-            if scenario.network.offered_load.is_some() {
-                return Err(ScenarioError::Invalid {
-                    key: "network.offered_load".into(),
-                    message: "cannot rescale the network's travel times: its file gives every edge a travel_time, which is used as it is (an exported city's times already carry its calibration); remove the key".into(),
-                }
-                .into());
-            }
-            if !scenario.network.speed_by_highway.is_empty() {
-                tracing::warn!(
-                    "network.speed_by_highway is ignored: the network file gives every edge a travel_time"
-                );
-            }
-        }
+        check_fixed_times(scenario, &network)?;
         let mut timings = LoadTimings::default();
 
         let start = Instant::now();
@@ -196,68 +183,14 @@ impl City {
 
         let start = Instant::now();
         let d = &scenario.demand;
-        let (phi_o, phi_d) = (&scenario.regions.phi_o, &scenario.regions.phi_d);
-        let mut spread_od = None;
-        let mut od = None;
-        if let Some(file) = &d.od_file {
-            let path = Scenario::resolve("demand.od_file", file, data_dir)?;
-            let rows = demand::read_od_csv(&path)?;
-            // Cell ends replace the snapping; otherwise the table is snapped.
-            let spread_cells =
-                d.od_ends == crate::scenario::OdEnds::Cell && d.source == DemandSource::Od;
-            let (usable, reason) = if spread_cells {
-                let spread = demand::spread_od(&network, &rows, d.snap_max_m, d.od_cell_deg);
-                let usable = !spread.pairs.is_empty();
-                spread_od = Some(spread);
-                (usable, "has both ends in a cell of the network or within")
-            } else {
-                let snapped = demand::snap_od(&network, &rows, d.snap_max_m);
-                let usable = !snapped.pairs.is_empty();
-                od = Some(snapped);
-                (usable, "has both ends within")
-            };
-            if !usable {
-                return Err(DemandError::NothingUsable {
-                    path,
-                    reason: format!(
-                        "none of its {} rows {reason} {} m of the network",
-                        rows.len(),
-                        d.snap_max_m
-                    ),
-                }
-                .into());
-            }
-        }
-        let n = network.node_count();
-        let model = match (d.source, &od, &spread_od) {
-            (DemandSource::Od, _, Some(spread)) => {
-                DemandModel::from_cells(spread, &partition, phi_o, phi_d)?
-            }
-            (DemandSource::Od, Some(od), None) => {
-                DemandModel::from_pairs(&od.pairs, &partition, phi_o, phi_d)?
-            }
-            (_, Some(od), _) => {
-                let (mut origins, mut destinations) = (vec![0.0; n], vec![0.0; n]);
-                for p in &od.pairs {
-                    origins[p.origin as usize] += p.trips;
-                    destinations[p.destination as usize] += p.trips;
-                }
-                let origins = demand::smoothed_density(&network, &origins, d.density_bandwidth_m);
-                let destinations =
-                    demand::smoothed_density(&network, &destinations, d.density_bandwidth_m);
-                DemandModel::generated(&partition, origins, destinations, phi_o, phi_d)?
-            }
-            (_, None, _) => {
-                let weights = activity.clone().unwrap_or_else(|| vec![1.0; n]);
-                DemandModel::generated(&partition, weights.clone(), weights, phi_o, phi_d)?
-            }
-        };
-        let profile = match (&d.trips_file, d.profile) {
-            (Some(file), _) => {
+        let (od, spread_od) = read_od(scenario, &network, data_dir)?;
+        let model = demand_model(scenario, &network, &partition, (&od, &spread_od), activity)?;
+        let profile = match &d.trips_file {
+            Some(file) => {
                 let path = Scenario::resolve("demand.trips_file", file, data_dir)?;
                 Some(demand::read_trips_profile(&path)?)
             }
-            (None, _) => None,
+            None => None,
         };
         let mean_rate_per_s = d.requests_per_hour / 3600.0;
         let issue_times = match (d.profile, &profile) {
@@ -282,29 +215,8 @@ impl City {
             d.density_bandwidth_m
         };
         let density = demand::smoothed_density(&network, &origin_probability, bandwidth);
-
-        // Speed for the target load: offered load is inversely proportional to
-        // a uniform speed factor, and fastest paths do not change under it.
-        let mut speed_factor = 1.0;
-        if let Some(target) = scenario.network.offered_load {
-            let load = model.expected_trip_time_s(&paths) * mean_rate_per_s
-                / scenario.fleet.vehicles as f64;
-            speed_factor = load / target;
-            // Finite inputs can still give a useless factor (a network whose
-            // every path is unreachable, or numbers near the bounds).
-            if !(speed_factor.is_finite() && speed_factor > 0.0) {
-                return Err(ScenarioError::Invalid {
-                    key: "network.offered_load".into(),
-                    message: format!(
-                        "cannot be reached on this network and demand: the expected load at the file's speeds is {load}"
-                    ),
-                }
-                .into());
-            }
-            let speeds = network.speeds().scaled(speed_factor);
-            network.set_speeds(&speeds)?;
-            paths.scale_times(1.0 / speed_factor);
-        }
+        let speed_factor =
+            calibrate_speed(scenario, &model, mean_rate_per_s, &mut network, &mut paths)?;
         timings.demand_ms = elapsed_ms(start);
 
         Ok(Self {
@@ -386,4 +298,137 @@ impl City {
     pub fn speed_kmh(&self) -> f64 {
         self.network.speeds().default_kmh
     }
+}
+/// A network with fixed travel times cannot be calibrated: refused with
+/// `network.offered_load`; `network.speed_by_highway` is ignored (said).
+fn check_fixed_times(scenario: &Scenario, network: &Network) -> Result<(), CityError> {
+    if !network.fixed_travel_times() {
+        return Ok(());
+    }
+    if scenario.network.offered_load.is_some() {
+        return Err(ScenarioError::Invalid {
+            key: "network.offered_load".into(),
+            message: "cannot rescale the network's travel times: its file gives every edge a travel_time, which is used as it is (an exported city's times already carry its calibration); remove the key".into(),
+        }
+        .into());
+    }
+    if !scenario.network.speed_by_highway.is_empty() {
+        tracing::warn!(
+            "network.speed_by_highway is ignored: the network file gives every edge a travel_time"
+        );
+    }
+    Ok(())
+}
+
+/// The scenario's OD table, if it names one: snapped to the network's
+/// nodes, or spread over the cells of its ends (`demand.od_ends = "cell"`
+/// with OD demand); refused when no row is usable.
+fn read_od(
+    scenario: &Scenario,
+    network: &Network,
+    data_dir: Option<&Path>,
+) -> Result<(Option<SnappedOd>, Option<demand::SpreadOd>), CityError> {
+    let d = &scenario.demand;
+    let Some(file) = &d.od_file else {
+        return Ok((None, None));
+    };
+    let path = Scenario::resolve("demand.od_file", file, data_dir)?;
+    let rows = demand::read_od_csv(&path)?;
+    // Cell ends replace the snapping; otherwise the table is snapped.
+    let spread_cells = d.od_ends == crate::scenario::OdEnds::Cell && d.source == DemandSource::Od;
+    let (found, reason) = if spread_cells {
+        let spread = demand::spread_od(network, &rows, d.snap_max_m, d.od_cell_deg);
+        let usable = !spread.pairs.is_empty();
+        (
+            (None, usable.then_some(spread)),
+            "has both ends in a cell of the network or within",
+        )
+    } else {
+        let snapped = demand::snap_od(network, &rows, d.snap_max_m);
+        let usable = !snapped.pairs.is_empty();
+        ((usable.then_some(snapped), None), "has both ends within")
+    };
+    if found.0.is_none() && found.1.is_none() {
+        return Err(DemandError::NothingUsable {
+            path,
+            reason: format!(
+                "none of its {} rows {reason} {} m of the network",
+                rows.len(),
+                d.snap_max_m
+            ),
+        }
+        .into());
+    }
+    Ok(found)
+}
+
+/// The demand model: from the OD table's cells or pairs (OD demand), or
+/// generated from the table's smoothed ends or from `activity` (uniform
+/// without one).
+fn demand_model(
+    scenario: &Scenario,
+    network: &Network,
+    partition: &Partition,
+    (od, spread_od): (&Option<SnappedOd>, &Option<demand::SpreadOd>),
+    activity: Option<Vec<f64>>,
+) -> Result<DemandModel, CityError> {
+    let d = &scenario.demand;
+    let (phi_o, phi_d) = (&scenario.regions.phi_o, &scenario.regions.phi_d);
+    let n = network.node_count();
+    Ok(match (d.source, od, spread_od) {
+        (DemandSource::Od, _, Some(spread)) => {
+            DemandModel::from_cells(spread, partition, phi_o, phi_d)?
+        }
+        (DemandSource::Od, Some(od), None) => {
+            DemandModel::from_pairs(&od.pairs, partition, phi_o, phi_d)?
+        }
+        (_, Some(od), _) => {
+            let (mut origins, mut destinations) = (vec![0.0; n], vec![0.0; n]);
+            for p in &od.pairs {
+                origins[p.origin as usize] += p.trips;
+                destinations[p.destination as usize] += p.trips;
+            }
+            let origins = demand::smoothed_density(network, &origins, d.density_bandwidth_m);
+            let destinations =
+                demand::smoothed_density(network, &destinations, d.density_bandwidth_m);
+            DemandModel::generated(partition, origins, destinations, phi_o, phi_d)?
+        }
+        (_, None, _) => {
+            let weights = activity.unwrap_or_else(|| vec![1.0; n]);
+            DemandModel::generated(partition, weights.clone(), weights, phi_o, phi_d)?
+        }
+    })
+}
+
+/// Speed for the target load (`network.offered_load`): offered load is
+/// inversely proportional to a uniform speed factor, and fastest paths do
+/// not change under it. Scales the network's speeds and the paths' times;
+/// returns the factor (1 without a target).
+fn calibrate_speed(
+    scenario: &Scenario,
+    model: &DemandModel,
+    mean_rate_per_s: f64,
+    network: &mut Network,
+    paths: &mut AllPairs,
+) -> Result<f64, CityError> {
+    let Some(target) = scenario.network.offered_load else {
+        return Ok(1.0);
+    };
+    let load = model.expected_trip_time_s(paths) * mean_rate_per_s / scenario.fleet.vehicles as f64;
+    let speed_factor = load / target;
+    // Finite inputs can still give a useless factor (a network whose
+    // every path is unreachable, or numbers near the bounds).
+    if !(speed_factor.is_finite() && speed_factor > 0.0) {
+        return Err(ScenarioError::Invalid {
+            key: "network.offered_load".into(),
+            message: format!(
+                "cannot be reached on this network and demand: the expected load at the file's speeds is {load}"
+            ),
+        }
+        .into());
+    }
+    let speeds = network.speeds().scaled(speed_factor);
+    network.set_speeds(&speeds)?;
+    paths.scale_times(1.0 / speed_factor);
+    Ok(speed_factor)
 }
