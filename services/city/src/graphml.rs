@@ -237,20 +237,10 @@ pub fn parse(text: &str) -> Result<RawGraph, GraphmlError> {
     let mut reader = Reader::from_str(text);
     reader.config_mut().trim_text(true);
     reader.config_mut().check_end_names = true;
-
-    // key id -> attribute name, per domain.
-    let mut node_keys: HashMap<String, String> = HashMap::new();
-    let mut edge_keys: HashMap<String, String> = HashMap::new();
-    let mut directed = true;
-    let mut stack: Vec<String> = Vec::new();
-    let mut open: Option<Open> = None;
-    let mut data_key: Option<String> = None;
-    let mut data_text = String::new();
-    let mut node_data: HashMap<String, String> = HashMap::new();
-    let mut nodes: Vec<(String, HashMap<String, String>)> = Vec::new();
-    let mut edges: Vec<PendingEdge> = Vec::new();
-    let mut edge_data: HashMap<String, String> = HashMap::new();
-
+    let mut state = ParseState {
+        directed: true,
+        ..ParseState::default()
+    };
     loop {
         let position = reader.buffer_position();
         let event = reader.read_event().map_err(|e| GraphmlError::Xml {
@@ -258,128 +248,146 @@ pub fn parse(text: &str) -> Result<RawGraph, GraphmlError> {
             message: e.to_string(),
         })?;
         match event {
-            Event::Start(ref e) | Event::Empty(ref e) => {
-                let is_empty = matches!(event, Event::Empty(_));
-                let name = String::from_utf8_lossy(e.name().as_ref()).into_owned();
-                let describe = describe(&name, e);
-                match name.as_str() {
-                    "key" => {
-                        let id = attribute(e, "id").ok_or_else(|| missing(&describe, "id"))?;
-                        let domain = attribute(e, "for").unwrap_or_default();
-                        let attr_name = attribute(e, "attr.name")
-                            .ok_or_else(|| missing(&describe, "attr.name"))?;
-                        match domain.as_str() {
-                            "node" => {
-                                node_keys.insert(id, attr_name);
-                            }
-                            "edge" => {
-                                edge_keys.insert(id, attr_name);
-                            }
-                            "all" => {
-                                node_keys.insert(id.clone(), attr_name.clone());
-                                edge_keys.insert(id, attr_name);
-                            }
-                            _ => {}
-                        }
-                    }
-                    "graph" => {
-                        directed = attribute(e, "edgedefault").as_deref() != Some("undirected");
-                    }
-                    "node" => {
-                        let id = attribute(e, "id").ok_or_else(|| missing(&describe, "id"))?;
-                        if is_empty {
-                            nodes.push((id, HashMap::new()));
-                        } else {
-                            node_data.clear();
-                            open = Some(Open::Node { id });
-                        }
-                    }
-                    "edge" => {
-                        let source =
-                            attribute(e, "source").ok_or_else(|| missing(&describe, "source"))?;
-                        let target =
-                            attribute(e, "target").ok_or_else(|| missing(&describe, "target"))?;
-                        if is_empty {
-                            edges.push(PendingEdge {
-                                source,
-                                target,
-                                data: HashMap::new(),
-                            });
-                        } else {
-                            edge_data.clear();
-                            open = Some(Open::Edge { source, target });
-                        }
-                    }
-                    "data" if !is_empty => {
-                        data_key = attribute(e, "key");
-                        data_text.clear();
-                    }
-                    _ => {}
-                }
-                if !is_empty {
-                    stack.push(describe);
-                }
-            }
-            Event::Text(t) if data_key.is_some() => {
+            Event::Start(ref e) => state.start(e, false)?,
+            Event::Empty(ref e) => state.start(e, true)?,
+            Event::Text(t) if state.data_key.is_some() => {
                 let text = t.unescape().map_err(|e| GraphmlError::Xml {
                     position,
                     message: e.to_string(),
                 })?;
-                data_text.push_str(&text);
+                state.data_text.push_str(&text);
             }
-            Event::CData(t) if data_key.is_some() => {
-                data_text.push_str(&String::from_utf8_lossy(&t));
+            Event::CData(t) if state.data_key.is_some() => {
+                state.data_text.push_str(&String::from_utf8_lossy(&t));
             }
-            Event::End(e) => {
-                stack.pop();
-                match e.name().as_ref() {
-                    b"data" => {
-                        if let Some(key) = data_key.take() {
-                            let value = std::mem::take(&mut data_text);
-                            match &open {
-                                Some(Open::Node { .. }) => {
-                                    if let Some(attr) = node_keys.get(&key) {
-                                        node_data.insert(attr.clone(), value);
-                                    }
-                                }
-                                Some(Open::Edge { .. }) => {
-                                    if let Some(attr) = edge_keys.get(&key) {
-                                        edge_data.insert(attr.clone(), value);
-                                    }
-                                }
-                                None => {}
-                            }
-                        }
-                    }
-                    b"node" => {
-                        if let Some(Open::Node { id }) = open.take() {
-                            nodes.push((id, std::mem::take(&mut node_data)));
-                        }
-                    }
-                    b"edge" => {
-                        if let Some(Open::Edge { source, target }) = open.take() {
-                            edges.push(PendingEdge {
-                                source,
-                                target,
-                                data: std::mem::take(&mut edge_data),
-                            });
-                        }
-                    }
-                    _ => {}
-                }
-            }
+            Event::End(e) => state.end(e.name().as_ref()),
             Event::Eof => break,
             _ => {}
         }
     }
-    if !stack.is_empty() {
+    if !state.stack.is_empty() {
         // The path of open elements, outermost first, e.g.
         // `<graphml> > <graph> > <node id="5"> > <data key="d4">`.
         return Err(GraphmlError::Truncated {
-            open: stack.join(" > "),
+            open: state.stack.join(" > "),
         });
     }
-    build(nodes, edges, directed)
+    build(state.nodes, state.edges, state.directed)
+}
+
+/// What the parser holds between events.
+#[derive(Default)]
+struct ParseState {
+    /// Key id -> attribute name, per domain.
+    node_keys: HashMap<String, String>,
+    edge_keys: HashMap<String, String>,
+    directed: bool,
+    /// The open elements, described for errors.
+    stack: Vec<String>,
+    open: Option<Open>,
+    data_key: Option<String>,
+    data_text: String,
+    node_data: HashMap<String, String>,
+    nodes: Vec<(String, HashMap<String, String>)>,
+    edges: Vec<PendingEdge>,
+    edge_data: HashMap<String, String>,
+}
+
+impl ParseState {
+    /// An element opens (or is `empty`: opens and closes).
+    fn start(&mut self, e: &BytesStart<'_>, empty: bool) -> Result<(), GraphmlError> {
+        let name = String::from_utf8_lossy(e.name().as_ref()).into_owned();
+        let describe = describe(&name, e);
+        let required = |key: &'static str| attribute(e, key).ok_or_else(|| missing(&describe, key));
+        match name.as_str() {
+            "key" => {
+                let id = required("id")?;
+                let attr_name = required("attr.name")?;
+                match attribute(e, "for").unwrap_or_default().as_str() {
+                    "node" => {
+                        self.node_keys.insert(id, attr_name);
+                    }
+                    "edge" => {
+                        self.edge_keys.insert(id, attr_name);
+                    }
+                    "all" => {
+                        self.node_keys.insert(id.clone(), attr_name.clone());
+                        self.edge_keys.insert(id, attr_name);
+                    }
+                    _ => {}
+                }
+            }
+            "graph" => {
+                self.directed = attribute(e, "edgedefault").as_deref() != Some("undirected");
+            }
+            "node" => {
+                let id = required("id")?;
+                if empty {
+                    self.nodes.push((id, HashMap::new()));
+                } else {
+                    self.node_data.clear();
+                    self.open = Some(Open::Node { id });
+                }
+            }
+            "edge" => {
+                let (source, target) = (required("source")?, required("target")?);
+                if empty {
+                    self.edges.push(PendingEdge {
+                        source,
+                        target,
+                        data: HashMap::new(),
+                    });
+                } else {
+                    self.edge_data.clear();
+                    self.open = Some(Open::Edge { source, target });
+                }
+            }
+            "data" if !empty => {
+                self.data_key = attribute(e, "key");
+                self.data_text.clear();
+            }
+            _ => {}
+        }
+        if !empty {
+            self.stack.push(describe);
+        }
+        Ok(())
+    }
+
+    /// The element `name` closes.
+    fn end(&mut self, name: &[u8]) {
+        self.stack.pop();
+        match name {
+            b"data" => {
+                if let Some(key) = self.data_key.take() {
+                    let value = std::mem::take(&mut self.data_text);
+                    let (keys, data) = match &self.open {
+                        Some(Open::Node { .. }) => (&self.node_keys, &mut self.node_data),
+                        Some(Open::Edge { .. }) => (&self.edge_keys, &mut self.edge_data),
+                        None => return,
+                    };
+                    if let Some(attr) = keys.get(&key) {
+                        data.insert(attr.clone(), value);
+                    }
+                }
+            }
+            b"node" => {
+                if let Some(Open::Node { id }) = self.open.take() {
+                    self.nodes.push((id, std::mem::take(&mut self.node_data)));
+                }
+            }
+            b"edge" => {
+                if let Some(Open::Edge { source, target }) = self.open.take() {
+                    self.edges.push(PendingEdge {
+                        source,
+                        target,
+                        data: std::mem::take(&mut self.edge_data),
+                    });
+                }
+            }
+            _ => {}
+        }
+    }
 }
 
 fn build(
