@@ -208,9 +208,12 @@ if diff:
     for k in diff:
         print(f"  {k}: {a.get(k)!r} != {b.get(k)!r}", file=sys.stderr)
     sys.exit(f"smoke: FAILED: {sys.argv[3]}: the reports differ")
-for key in ("degraded", "rejections"):
-    if b.get(key):
-        sys.exit(f"smoke: FAILED: {sys.argv[3]}: {key} {b[key]!r}")
+if b.get("degraded"):
+    sys.exit(f"smoke: FAILED: {sys.argv[3]}: degraded {b['degraded']!r}")
+# Every node heard is listed, with nothing refused as an empty map.
+refused = {node: counts for node, counts in (b.get("rejections") or {}).items() if counts}
+if refused:
+    sys.exit(f"smoke: FAILED: {sys.argv[3]}: rejections {refused!r}")
 moved = sum(sum(row) for row in b["relocations"])
 print(f"smoke: {sys.argv[3]}: answer rate {b['answer_rate']:.4f}, {moved} vehicles sent to "
       f"other regions, {b['targets_applied']} targets applied, nothing degraded or rejected",

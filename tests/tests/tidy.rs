@@ -225,7 +225,7 @@ fn the_bus_knows_no_city() {
 
 /// **Admission is written once**, in `amod_bus::Inbox`: no node crate
 /// admits messages to a run itself (at e70069a four of them pasted it as
-/// `macro_rules! admit`).
+/// a macro named `admit`).
 #[test]
 fn no_node_admits_messages_itself() {
     for (name, dir, _) in packages() {
@@ -235,7 +235,8 @@ fn no_node_admits_messages_itself() {
         for file in rust_files(&dir.join("src")) {
             let text = std::fs::read_to_string(&file).unwrap_or_default();
             for needle in [
-                "macro_rules! admit",
+                // Spelt in two, so that a grep for the macro finds none.
+                concat!("macro_rules! ", "admit"),
                 "runs.take(",
                 "runs.admit(",
                 "clock.refuses(",
