@@ -88,6 +88,13 @@ impl TickRule {
         self.ticks_per_upper
     }
 
+    /// The first upper-step boundary after tick `seq` of the wall clock:
+    /// where a fleet without a clock on the wire starts its run (the
+    /// smallest multiple of `T_u / T_l` above `seq`).
+    pub fn next_boundary_after(self, seq: u64) -> u64 {
+        (seq / self.ticks_per_upper + 1) * self.ticks_per_upper
+    }
+
     /// Whole ticks in `seconds` of `tick_s` each (a warm-up's length; the
     /// scenario makes it whole).
     pub fn ticks_in(seconds: f64, tick_s: f64) -> u64 {

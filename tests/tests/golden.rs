@@ -76,6 +76,22 @@ fn every_tick_of_the_golden_timelines_is_numbered_by_the_rule() {
     }
 }
 
+#[test]
+fn a_clockless_run_starts_at_the_golden_boundary() {
+    let file = golden("ticks.json");
+    let cases = file["boundaries"]["cases"]
+        .as_array()
+        .cloned()
+        .unwrap_or_default();
+    assert!(cases.len() >= 5, "the golden file holds its boundaries");
+    for case in cases {
+        let per = case[0].as_u64().unwrap_or(0);
+        let rule = TickRule::with_ticks_per_upper(per).unwrap_or_else(|| panic!("{case}"));
+        let (now, first) = (case[1].as_u64().unwrap_or(0), case[2].as_u64().unwrap_or(0));
+        assert_eq!(rule.next_boundary_after(now), first, "{case}");
+    }
+}
+
 /// What the Python packages build the rule from: `timing.json` as
 /// `amod-sim export` writes it for the case's periods.
 #[test]

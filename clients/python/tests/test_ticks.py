@@ -36,6 +36,11 @@ class GoldenTicks(unittest.TestCase):
                            timeline.is_warmup(seq))
                     self.assertEqual(got, (ends, at, warmup))
 
+    def test_a_clockless_run_starts_at_the_golden_boundary(self):
+        for per, now, first in json.loads(GOLDEN.read_text())["boundaries"]["cases"]:
+            with self.subTest(per=per, now=now):
+                self.assertEqual(Timeline.wall(per).next_boundary_after(now), first)
+
     def test_no_upper_step_is_one_tick_short(self):
         with self.assertRaises(ValueError):
             Timeline(ticks_per_upper=0)

@@ -160,9 +160,8 @@ impl Numbering {
         epoch: u64,
         shutdown: &mut Shutdown,
     ) -> Result<Self, FleetError> {
-        let per_upper = clock.rule().ticks_per_upper();
         let now = clock.seq_at(amod_bus::unix_now_s());
-        let start = (now / per_upper + 1) * per_upper;
+        let start = clock.rule().next_boundary_after(now);
         let wait = clock.due_unix_s(start) - amod_bus::unix_now_s();
         if wait > 0.0 {
             tokio::select! {

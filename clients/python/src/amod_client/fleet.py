@@ -49,8 +49,8 @@ class WallClock:
         """The run's first tick: the next upper-step boundary from now (the
         nodes report only whole steps)."""
         now_s = time.time() if now_s is None else now_s
-        seq = int(now_s * self.speed / self.tick_s) + 1
-        return -(-seq // self.per_upper) * self.per_upper
+        due = int(now_s * self.speed / self.tick_s)
+        return Timeline.wall(self.per_upper).next_boundary_after(due)
 
     def run(self, first_seq: int) -> Timeline:
         """The timeline of a run starting at tick ``first_seq``."""

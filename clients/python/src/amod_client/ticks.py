@@ -48,6 +48,11 @@ class Timeline:
         return cls(ticks_per_upper=ticks_per_upper, first_seq=first_seq,
                    first_step=first_seq // ticks_per_upper)
 
+    def next_boundary_after(self, seq: int) -> int:
+        """The first upper-step boundary after tick ``seq`` (on the wall
+        clock: where a fleet without a clock starts its run)."""
+        return (seq // self.ticks_per_upper + 1) * self.ticks_per_upper
+
     def upper_step_ended(self, seq: int) -> int:
         """The upper step tick ``seq`` ends, 0 when it ends none."""
         k = seq - self.first_seq
